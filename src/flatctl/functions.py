@@ -1,0 +1,118 @@
+"""The symbolic vocabulary of flatctl's laws: angle wrap, saturation, signed floor, sinc.
+
+These are sympy objects, so a law stays one symbolic expression from derivation to
+code; the bridge (:mod:`flatctl.bridge`) is the only place that turns them into CasADi,
+and :data:`NUMPY_MODULES` tells ``sympy.lambdify`` how to evaluate them with numpy for
+independent cross-checks.
+
+- :class:`wrap_angle` maps an angle to (-pi, pi]. Tie rule: an odd multiple of pi maps
+  to +pi (so -pi -> +pi); written as ``x - 2*pi*ceiling((x - pi)/(2*pi))``.
+- :func:`saturate` is independent clipping to [-limit, limit] (``Min``/``Max``).
+- :func:`signed_floor` is copysign(max(|x|, m), x) with the rule "x >= 0 counts as
+  positive" (so 0 and -0.0 map to +m and -0.3 never becomes +m), as ``Piecewise``.
+- :func:`guard_removable` rewrites ``sin(X)/X`` into ``sympy.sinc(X)`` (which is 1 at
+  0), the removable singularity of the pose law (3.11).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import sympy as sp
+
+__all__ = [
+    "wrap_angle",
+    "saturate",
+    "signed_floor",
+    "guard_removable",
+    "np_wrap_angle",
+    "NUMPY_MODULES",
+]
+
+
+class wrap_angle(sp.Function):  # noqa: N801  (sympy functions are lower case)
+    """Angle wrapped to (-pi, pi]; odd multiples of pi map to +pi.
+
+    Examples
+    --------
+    >>> import sympy as sp
+    >>> from flatctl.functions import wrap_angle
+    >>> wrap_angle(-sp.pi), wrap_angle(3*sp.pi/2)
+    (pi, -pi/2)
+    """
+
+    nargs = 1
+    is_real = True
+
+    @classmethod
+    def eval(cls, x):
+        if x.is_Float:
+            return sp.Float(float(np_wrap_angle(float(x))))
+        if x.is_Number or (x.is_number and x.is_real and x.is_comparable):
+            return x - 2 * sp.pi * sp.ceiling((x - sp.pi) / (2 * sp.pi))
+        if isinstance(x, wrap_angle):
+            return x
+        return None
+
+    def _eval_rewrite_as_ceiling(self, x, **kwargs):
+        return x - 2 * sp.pi * sp.ceiling((x - sp.pi) / (2 * sp.pi))
+
+    def fdiff(self, argindex=1):
+        # d/dx wrap(x) = 1 away from the cut (a.e.); the cut is where the angle jumps.
+        return sp.Integer(1)
+
+
+def np_wrap_angle(x):
+    """numpy twin of :class:`wrap_angle`: same formula, same tie rule."""
+    x = np.asarray(x, dtype=float)
+    return x - 2.0 * np.pi * np.ceil((x - np.pi) / (2.0 * np.pi))
+
+
+def saturate(x: sp.Expr, limit) -> sp.Expr:
+    """Independent clipping of ``x`` to [-limit, limit] (limit > 0)."""
+    limit = sp.sympify(limit) if not isinstance(limit, sp.Basic) else limit
+    return sp.Min(sp.Max(x, -limit), limit)
+
+
+def signed_floor(x: sp.Expr, floor) -> sp.Expr:
+    """copysign(max(|x|, floor), x) with x >= 0 counted as positive.
+
+    Keeps the sign of a negative speed (-0.3 stays -0.3, -1e-9 becomes -floor) and
+    maps an exact 0 to +floor.
+    """
+    floor = sp.sympify(floor) if not isinstance(floor, sp.Basic) else floor
+    return sp.Piecewise((sp.Max(x, floor), x >= 0), (sp.Min(x, -floor), True))
+
+
+def guard_removable(expr: sp.Expr) -> sp.Expr:
+    """Rewrite every ``sin(X) * X**-1`` inside ``expr`` as ``sinc(X)``.
+
+    Examples
+    --------
+    >>> import sympy as sp
+    >>> a = sp.Symbol("a", real=True)
+    >>> guard_removable(sp.sin(a) * sp.cos(a) / a)
+    cos(a)*sinc(a)
+    """
+
+    def visit(e):
+        if not e.args:
+            return e
+        e = e.func(*[visit(a) for a in e.args]) if not isinstance(e, sp.Piecewise) else \
+            sp.Piecewise(*[(visit(a), visit(c)) for a, c in e.args])
+        if isinstance(e, sp.Mul):
+            factors = list(e.args)
+            for i, fac in enumerate(factors):
+                if isinstance(fac, sp.sin):
+                    arg = fac.args[0]
+                    inv = arg ** -1
+                    if inv in factors:
+                        factors.remove(inv)
+                        factors.remove(fac)
+                        return sp.Mul(*factors, sp.sinc(arg))
+        return e
+
+    return visit(sp.sympify(expr))
+
+
+#: Pass as ``modules=NUMPY_MODULES`` to ``sympy.lambdify``.
+NUMPY_MODULES = [{"wrap_angle": np_wrap_angle}, "numpy"]
