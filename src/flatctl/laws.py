@@ -42,6 +42,13 @@ class FeedbackLaw:
     guards : tuple of str
         Human-readable notes on every guard the expressions contain (wraps, floors,
         saturation, switching rules).
+    memory : tuple of sympy.Symbol
+        Controller states carried between calls (dynamic feedback, e.g. the speed v of
+        the kinematic tracker); empty for static laws.
+    memory_next : tuple of sympy.Expr
+        The value of each memory symbol after this call (may use ``step``).
+    step : sympy.Symbol or None
+        The sample time symbol ``dt`` a stateful law needs at run time.
     """
 
     name: str
@@ -51,13 +58,23 @@ class FeedbackLaw:
     outputs: tuple[str, ...]
     exprs: tuple[sp.Expr, ...]
     guards: tuple[str, ...] = ()
+    memory: tuple[sp.Symbol, ...] = ()
+    memory_next: tuple[sp.Expr, ...] = ()
+    step: sp.Symbol | None = None
 
     def __post_init__(self):
         if len(self.outputs) != len(self.exprs):
             raise ModelError(f"FeedbackLaw {self.name!r}: {len(self.outputs)} output names but "
                              f"{len(self.exprs)} expressions.")
-        known = set(self.states) | set(self.reference) | set(self.parameters)
-        for name, e in zip(self.outputs, self.exprs):
+        if len(self.memory) != len(self.memory_next):
+            raise ModelError(f"FeedbackLaw {self.name!r}: {len(self.memory)} memory symbols but "
+                             f"{len(self.memory_next)} update expressions.")
+        known = set(self.states) | set(self.reference) | set(self.parameters) | set(self.memory)
+        if self.step is not None:
+            known.add(self.step)
+        named = list(zip(self.outputs, self.exprs)) + [
+            (f"next {m}", e) for m, e in zip(self.memory, self.memory_next)]
+        for name, e in named:
             extra = sorted(str(s) for s in sp.sympify(e).free_symbols - known)
             if extra:
                 raise ModelError(f"FeedbackLaw {self.name!r}: output {name!r} uses {extra}, "
@@ -83,4 +100,5 @@ class FeedbackLaw:
             "parameters": list(self.parameter_names),
             "law": {n: str(e) for n, e in zip(self.outputs, self.exprs)},
             "guards": list(self.guards),
+            "memory": {str(m): str(e) for m, e in zip(self.memory, self.memory_next)},
         }
