@@ -94,6 +94,8 @@ class System:
         Real symbols; parameters may be ``positive`` or ``nonnegative``.
     f : sympy.ImmutableMatrix
         Column of time derivatives, one row per state.
+    notes : tuple of str
+        How the system was obtained (e.g. the checks of a change of coordinates).
     """
 
     name: str
@@ -101,6 +103,7 @@ class System:
     inputs: tuple[sp.Symbol, ...]
     parameters: tuple[sp.Symbol, ...]
     f: sp.ImmutableMatrix
+    notes: tuple[str, ...] = field(default=(), compare=False)
     _by_name: Mapping[str, sp.Symbol] = field(init=False, repr=False, compare=False)
 
     # ------------------------------------------------------------------ building
