@@ -1,12 +1,55 @@
-"""flatctl: derive, prove, plan, compile and generate C for robot feedback controllers."""
+"""flatctl: derive, prove, plan, compile and generate C for robot feedback controllers.
 
+The one public door. The symbolic core (systems, coordinates, laws, Lyapunov
+verification) is imported eagerly; modules that pull in CasADi, python-control or
+matplotlib are imported on first use of one of their names, so ``flatctl verify``
+starts quickly.
+"""
+
+from importlib import import_module
+
+from .coordinates import change_coordinates, goal_frame, goal_frame_map, polar_coordinates
 from .errors import CodegenError, FlatctlError, ModelError, NotFlatError, PoleError, SolveError
+from .functions import saturate, signed_floor, wrap_angle
+from .laws import (
+    FeedbackLaw,
+    pose_feedback_law,
+    pose_law,
+    pose_lyapunov,
+    pose_system,
+)
+from .lyapunov import Counterexample, LaSalle, LyapunovResult, Verdict, verify_lyapunov
 from .models import builtin, extended_unicycle, unicycle
 from .system import System
 
 __version__ = "0.1.0"
 
+#: name -> module that defines it, imported on first access.
+_LAZY = {
+    "ModelFile": "modelfile", "load_model": "modelfile", "loads_model": "modelfile",
+    "parse_expression": "modelfile",
+}
+
+
+def __getattr__(name):
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'flatctl' has no attribute {name!r}")
+    value = getattr(import_module(f".{module}", __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_LAZY))
+
+
 __all__ = [
     "FlatctlError", "ModelError", "NotFlatError", "PoleError", "SolveError", "CodegenError",
     "System", "unicycle", "extended_unicycle", "builtin",
+    "change_coordinates", "polar_coordinates", "goal_frame", "goal_frame_map",
+    "wrap_angle", "saturate", "signed_floor",
+    "FeedbackLaw", "pose_system", "pose_lyapunov", "pose_law", "pose_feedback_law",
+    "verify_lyapunov", "LyapunovResult", "Verdict", "Counterexample", "LaSalle",
+    *_LAZY,
 ]

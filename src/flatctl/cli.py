@@ -1,0 +1,170 @@
+"""The ``flatctl`` command line.
+
+Subcommands map onto the pipeline: ``verify`` (Lyapunov, 3.9-3.11), ``flatness`` and
+``gains`` (3.4-3.6), ``plan`` (open-loop reference), ``codegen`` (C), ``simulate`` and
+``demo``. Every command prints a report a person can read, or with ``--json`` one JSON
+object on stdout. Exit status: 0 success/proven, 1 refuted or solve failed, 2 bad
+input (message on stderr, no traceback), 3 unknown.
+
+Heavy modules are imported inside the command that needs them, so ``flatctl verify``
+does not pay for CasADi or python-control.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+from .errors import FlatctlError
+
+__all__ = ["main", "build_parser"]
+
+EXIT_OK, EXIT_REFUTED, EXIT_BAD_INPUT, EXIT_UNKNOWN = 0, 1, 2, 3
+
+
+class UsageError(FlatctlError, ValueError):
+    """Bad command-line input (exit 2)."""
+
+
+def _emit(data: dict, text: str, as_json: bool) -> None:
+    if as_json:
+        print(json.dumps(data, indent=2, default=_json_default, allow_nan=False))
+    else:
+        print(text)
+
+
+def _json_default(obj):
+    try:
+        import numpy as np
+        if isinstance(obj, np.ndarray):
+            return obj.tolist()
+        if isinstance(obj, np.generic):
+            return obj.item()
+    except ImportError:  # pragma: no cover
+        pass
+    return str(obj)
+
+
+def parse_floats(text: str, what: str, count: int | None = None) -> list[float]:
+    """``"0,0,-1.5708"`` -> floats (finite), checking the count."""
+    try:
+        values = [float(t) for t in text.split(",")]
+    except ValueError:
+        raise UsageError(f"{what}: expected comma-separated numbers like 0,0,-1.5708; got "
+                         f"{text!r}.") from None
+    if any(not math.isfinite(v) for v in values):
+        raise UsageError(f"{what}: every value must be finite; got {text!r}.")
+    if count is not None and len(values) != count:
+        raise UsageError(f"{what}: expected {count} numbers, got {len(values)} ({text!r}).")
+    return values
+
+
+def _load_system_arg(spec: str):
+    """A built-in model name or a TOML model file -> (System, ModelFile | None)."""
+    from .models import BUILTIN_MODELS, builtin
+    if spec.replace("_", "-") in BUILTIN_MODELS:
+        return builtin(spec), None
+    if spec.endswith(".toml") or Path(spec).exists():
+        from .modelfile import load_model
+        model = load_model(spec)
+        return model.system, model
+    raise UsageError(f"Unknown model {spec!r}: give one of {sorted(BUILTIN_MODELS)} or a "
+                     "model file FILE.toml.")
+
+
+# ---------------------------------------------------------------- verify
+def _verify_report(result, polar=None) -> str:
+    lines = []
+    if polar is not None:
+        lines.append("Polar coordinates (3.8) -> dynamics (3.9), derived by the chain rule:")
+        lines += [f"  d{s}/dt = {e}" for s, e in zip(polar.state_names, polar.f)]
+        lines += [f"  ({n})" for n in polar.notes]
+    sysj = result.system
+    lines.append(f"System {sysj.name!r}: states {list(sysj.state_names)}")
+    if result.law:
+        lines.append("Law:")
+        lines += [f"  {u} = {e}" for u, e in result.law.items()]
+    lines += [f"V          = {result.V}", f"V-dot raw  = {result.vdot_raw}",
+              f"V-dot      = {result.vdot}",
+              f"V positive definite: {result.V_positive_definite} ({result.V_reason})",
+              "Certificate:"]
+    lines += [f"  {c}" for c in result.certificate]
+    lines.append(f"Verdict: V-dot is {result.verdict.value}")
+    if result.counterexample is not None:
+        lines.append(f"Counterexample: {result.counterexample.to_json()}")
+    if result.lasalle is not None:
+        lines.append(f"LaSalle: largest invariant set in {{V-dot = 0}}: "
+                     f"{result.lasalle.invariant_set}")
+    verdict = {"proven": "PROVEN", "refuted": "REFUTED", "unknown": "UNKNOWN"}[result.status]
+    lines.append(f"Result: {verdict}" + (" - asymptotically stable" if
+                                          result.asymptotically_stable else ""))
+    return "\n".join(lines)
+
+
+def cmd_verify(args) -> int:
+    from .lyapunov import verify_lyapunov
+    if args.target == "pose":
+        from .laws import pose_law, pose_lyapunov, pose_system
+        polar = pose_system()
+        result = verify_lyapunov(polar, pose_lyapunov(polar), pose_law(polar))
+        data = result.to_json()
+        data["polar_dynamics"] = {s: str(e) for s, e in zip(polar.state_names, polar.f)}
+        _emit(data, _verify_report(result, polar), args.json)
+    else:
+        sys_, model = _load_system_arg(args.target)
+        if model is None or model.V is None:
+            raise UsageError(f"{args.target!r} has no [lyapunov] section with V and a law; "
+                             "add one (see the README's model-file example) or use "
+                             "'flatctl verify pose'.")
+        result = verify_lyapunov(sys_, model.V, model.law)
+        _emit(result.to_json(), _verify_report(result), args.json)
+    return {"proven": EXIT_OK, "refuted": EXIT_REFUTED, "unknown": EXIT_UNKNOWN}[result.status]
+
+
+# ---------------------------------------------------------------- parser
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="flatctl", description="Derive, prove, plan, compile and generate C for robot "
+        "feedback controllers.")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    p = sub.add_parser("verify", help="verify a Lyapunov function (pose, or FILE.toml)")
+    p.add_argument("target", help="'pose' (Example 3.2.1) or a model file FILE.toml")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=cmd_verify)
+    for register in _EXTRA_COMMANDS:
+        register(sub)
+    return parser
+
+
+#: Further subcommands register themselves here (name -> adds its parser).
+_EXTRA_COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = []
+
+
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``flatctl`` console script; returns the exit status."""
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # argparse already printed the usage message
+        return EXIT_BAD_INPUT if exc.code else EXIT_OK
+    try:
+        return int(args.func(args))
+    except (FlatctlError, ValueError, FileNotFoundError, FileExistsError) as exc:
+        status = getattr(exc, "exit_status", None)
+        print(f"flatctl {args.command}: error: {exc}", file=sys.stderr)
+        return status if status is not None else _status_for(exc)
+
+
+def _status_for(exc: Exception) -> int:
+    from .errors import SolveError
+    return EXIT_REFUTED if isinstance(exc, SolveError) else EXIT_BAD_INPUT
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())
