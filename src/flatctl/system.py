@@ -150,12 +150,13 @@ class System:
             raise ModelError(f"A system needs a non-empty name; got {name!r}.")
         positive, nonnegative = set(positive), set(nonnegative)
         declared = [_n if isinstance(_n, str) else getattr(_n, "name", _n)
-                    for _n in (*states, *inputs, *parameters)]
+                    for _n in (*states, *parameters)]
         for group, label in ((positive, "positive"), (nonnegative, "nonnegative")):
             unknown = sorted(g for g in group if g not in declared)
             if unknown:
-                raise ModelError(f"{label} names {unknown} of {name!r} are not declared "
-                                 f"states or parameters; declared: {declared}.")
+                raise ModelError(f"{label} names {unknown} of {name!r}, which are not "
+                                 f"declared states or parameters (inputs carry no sign "
+                                 f"assumption); states and parameters: {declared}.")
 
         def assume(item):
             n = item if isinstance(item, str) else item.name
