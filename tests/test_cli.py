@@ -106,3 +106,45 @@ def test_console_script_runs():
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert json.loads(proc.stdout)["verdict"] == "negative semidefinite"
+
+
+def test_flatness_extended_unicycle_json(capsys):
+    status, out, err = run(capsys, "flatness", "extended-unicycle", "--json")
+    assert status == 0, err
+    data = json.loads(out)
+    assert data["orders"] == [2, 2] and data["drift"] == ["0", "0"]
+    assert data["J"] == [["cos(theta)", "-v*sin(theta)"], ["sin(theta)", "v*cos(theta)"]]
+    assert data["det"] == "v" and data["singular_set"] == "Eq(v, 0)"
+    assert data["parametrization"]["theta"] == "atan2(yd, xd)"
+
+
+def test_flatness_not_flat_exit_2(capsys):
+    status, _, err = run(capsys, "flatness", "unicycle")
+    assert status == 2 and "omega" in err and "extend" in err and "Traceback" not in err
+
+
+def test_flatness_model_file_outputs(capsys):
+    status, out, err = run(capsys, "flatness", "examples/extended_unicycle.toml", "--json")
+    assert status == 0, err
+    assert json.loads(out)["det"] == "v"
+    status, out, err = run(capsys, "flatness", "extended-unicycle", "--outputs", "x,nope")
+    assert status == 2 and "nope" in err
+
+
+def test_gains_json(capsys):
+    status, out, err = run(capsys, "gains", "--poles", "-1,-2", "--json")
+    assert status == 0, err
+    data = json.loads(out)
+    assert data["gains"] == [[2.0, 3.0]]
+    assert sorted(p[0] for p in data["closed_loop_poles"]) == pytest.approx([-2.0, -1.0])
+    assert data["max_pole_error"] <= 1e-9
+    status, out, _ = run(capsys, "gains", "--poles", "-1+1j,-1-1j", "--json")
+    assert json.loads(out)["gains"] == [[pytest.approx(2.0), pytest.approx(2.0)]]
+
+
+@pytest.mark.parametrize("poles, fragment", [
+    ("-1,2", "Re = 2"), ("-1+1j", "conjugate"), ("-1,abc", "abc"), ("nan,-1", "nan"),
+])
+def test_gains_bad_poles_exit_2(capsys, poles, fragment):
+    status, _, err = run(capsys, "gains", "--poles", poles)
+    assert status == 2 and fragment in err and "Traceback" not in err

@@ -27,7 +27,14 @@ __version__ = "0.1.0"
 #: name -> module that defines it, imported on first access.
 _LAZY = {
     "ModelFile": "modelfile", "load_model": "modelfile", "loads_model": "modelfile",
-    "parse_expression": "modelfile",
+    "parse_expression": "expression",
+    "flatness": "flatness", "extend": "flatness", "FlatnessResult": "flatness",
+    "FlatParametrization": "flatness",
+    "tracking_law": "laws", "extended_unicycle_tracking_law": "laws",
+    "kinematic_tracking_law": "laws", "initial_speed": "laws",
+    "GainDesign": "gains", "design_gains": "gains", "error_dynamics": "gains",
+    "gains_from_damping": "gains", "gains_from_pole_sets": "gains",
+    "gains_from_poles": "gains", "parse_poles": "gains", "poles_from_damping": "gains",
 }
 
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -125,6 +126,65 @@ def cmd_verify(args) -> int:
     return {"proven": EXIT_OK, "refuted": EXIT_REFUTED, "unknown": EXIT_UNKNOWN}[result.status]
 
 
+# ---------------------------------------------------------------- flatness, gains
+def cmd_flatness(args) -> int:
+    from .flatness import flatness
+    sys_, model = _load_system_arg(args.target)
+    if args.outputs:
+        names = [n.strip() for n in args.outputs.split(",") if n.strip()]
+        outputs = [sys_[n] for n in names]
+    elif model is not None and model.outputs is not None:
+        outputs = list(model.outputs)
+    elif args.target.replace("_", "-") in ("extended-unicycle", "unicycle"):
+        outputs = [sys_["x"], sys_["y"]]
+    else:
+        raise UsageError(f"{args.target!r} names no flat outputs: give --outputs x,y or a "
+                         "[flatness] section with outputs = [...].")
+    result = flatness(sys_, outputs)
+    _emit(result.to_json(), result.report(), args.json)
+    return EXIT_OK
+
+
+def _pole_sets(text: str):
+    from .gains import parse_poles
+    parts = [p for p in text.split(";")]
+    return [parse_poles(p) for p in parts] if len(parts) > 1 else parse_poles(text)
+
+
+def cmd_gains(args) -> int:
+    from .gains import design_gains, poles_from_damping
+    if (args.poles is None) == (args.zeta is None):
+        raise UsageError("give either --poles \"-1,-2\" (';' between channels) or --zeta Z "
+                         "--omega-n W.")
+    if args.zeta is not None:
+        if args.omega_n is None:
+            raise UsageError("--zeta needs --omega-n.")
+        poles = list(poles_from_damping(args.zeta, args.omega_n,
+                                        allow_unstable=args.allow_unstable))
+    else:
+        poles = _pole_sets(args.poles)
+    design = design_gains(poles, allow_unstable=args.allow_unstable)
+    _emit(design.to_json(), design.report(), args.json)
+    return EXIT_OK
+
+
+def _register_flatness_gains(sub) -> None:
+    p = sub.add_parser("flatness", help="flat outputs -> orders, drift b, J, det J, "
+                       "singular set, parametrization")
+    p.add_argument("target", help="'extended-unicycle', 'unicycle' or FILE.toml")
+    p.add_argument("--outputs", help="comma-separated state names, e.g. x,y")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_flatness)
+    p = sub.add_parser("gains", help="desired poles -> gains of the error dynamics (3.5), "
+                       "checked with python-control")
+    p.add_argument("--poles", help="e.g. \"-1,-2\" or \"-1+1j,-1-1j\"; ';' separates channels")
+    p.add_argument("--zeta", type=float, help="damping ratio (second-order channel)")
+    p.add_argument("--omega-n", type=float, help="natural frequency, rad/s")
+    p.add_argument("--allow-unstable", action="store_true")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_gains)
+
+
 # ---------------------------------------------------------------- parser
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
@@ -141,7 +201,24 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 #: Further subcommands register themselves here (name -> adds its parser).
-_EXTRA_COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = []
+_EXTRA_COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
+    _register_flatness_gains]
+
+#: Options whose values may start with '-' (negative numbers such as "-1,-2").
+_VALUE_OPTIONS = ("--poles", "--x0", "--xf", "--goal", "--obstacle", "--bound", "--kp",
+                  "--kd", "--zeta", "--omega-n", "--k1", "--k2", "--k3")
+
+
+def _join_negative_values(argv: Sequence[str]) -> list[str]:
+    """``--poles -1,-2`` -> ``--poles=-1,-2`` so argparse does not read -1,-2 as a flag."""
+    out, it = [], iter(argv)
+    for a in it:
+        if a in _VALUE_OPTIONS:
+            nxt = next(it, None)
+            out.append(a if nxt is None else f"{a}={nxt}")
+        else:
+            out.append(a)
+    return out
 
 
 
@@ -149,12 +226,16 @@ _EXTRA_COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = []
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``flatctl`` console script; returns the exit status."""
     parser = build_parser()
+    argv = _join_negative_values(sys.argv[1:] if argv is None else argv)
     try:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # argparse already printed the usage message
         return EXIT_BAD_INPUT if exc.code else EXIT_OK
     try:
         return int(args.func(args))
+    except BrokenPipeError:  # output piped into `head` and closed: not an error
+        sys.stdout = open(os.devnull, "w")  # noqa: SIM115
+        return EXIT_OK
     except (FlatctlError, ValueError, FileNotFoundError, FileExistsError) as exc:
         status = getattr(exc, "exit_status", None)
         print(f"flatctl {args.command}: error: {exc}", file=sys.stderr)
