@@ -12,13 +12,17 @@ expression per control output, in named groups of symbols (state, reference, par
 
 from __future__ import annotations
 
+import math
+from collections.abc import Mapping
 from dataclasses import dataclass, replace
 
 import sympy as sp
 
 from .coordinates import goal_frame_map, polar_coordinates
-from .errors import ModelError
-from .functions import guard_removable, saturate, wrap_angle
+from .errors import ModelError, NotFlatError
+from .flatness import flatness
+from .functions import guard_removable, saturate, signed_floor, wrap_angle
+from .models import extended_unicycle
 from .system import System
 
 __all__ = [
@@ -214,14 +218,6 @@ def pose_feedback_law(saturation: str = "clip") -> FeedbackLaw:
 # makes the error obey e^(r) + sum_j K_j e^(j) = 0 (3.5). Example 3.1.1 is the extended
 # unicycle with z = (x, y): a = cos(theta) w1 + sin(theta) w2,
 # omega = (-sin(theta) w1 + cos(theta) w2) / v.
-# This section's imports (private aliases; the top of the module belongs to the pose part).
-import math as _math
-from collections.abc import Mapping as _Mapping
-
-from . import functions as _functions
-from .errors import NotFlatError as _NotFlatError
-from .flatness import flatness as _flatness
-from .models import extended_unicycle as _extended_unicycle
 
 
 def _flat_gain_name(output: str, order: int, j: int) -> str:
@@ -249,7 +245,7 @@ def _floored_row(flat, row, placeholders, v_min):
         base, exp = fac.as_base_exp()
         hit = v_min is not None and (base in flat.singular_factors
                                      or -base in flat.singular_factors)
-        factors.append(_functions.signed_floor(base, v_min) ** exp if hit else fac)
+        factors.append(signed_floor(base, v_min) ** exp if hit else fac)
         floored += [base] if hit else []
     return num / sp.Mul(*factors), floored
 
@@ -311,7 +307,7 @@ def tracking_law(flat, *, v_floor: float | None = None,
     """
     sys = flat.system
     if flat.det is None:
-        raise _NotFlatError(f"tracking_law needs a square J; {sys.name!r} has J of shape "
+        raise NotFlatError(f"tracking_law needs a square J; {sys.name!r} has J of shape "
                            f"{flat.J.shape}. Fix: choose as many outputs as inputs.")
     saturation = _check_limits(flat, v_floor, saturation)
     ref, gains = _tracking_symbols(flat)
@@ -331,7 +327,7 @@ def tracking_law(flat, *, v_floor: float | None = None,
                    for f in floored]
         if u.name in saturation:
             limits.append(sp.Symbol(f"{u.name}_max", positive=True))
-            expr = _functions.saturate(expr, limits[-1])
+            expr = saturate(expr, limits[-1])
             guards.append(f"saturation: {u.name} clipped to [-{u.name}_max, {u.name}_max]; "
                           f"suggested {u.name}_max = {saturation[u.name]}")
         exprs.append(expr)
@@ -353,7 +349,7 @@ def extended_unicycle_tracking_law(**options) -> FeedbackLaw:
     >>> law.outputs, law.state_names
     (('a', 'omega'), ('x', 'y', 'v', 'theta'))
     """
-    return tracking_law(_flatness(_extended_unicycle(), ["x", "y"]), **options)
+    return tracking_law(flatness(extended_unicycle(), ["x", "y"]), **options)
 
 
 def kinematic_tracking_law(law: FeedbackLaw, carried: str = "v", *,
@@ -410,10 +406,10 @@ def initial_speed(ref_row, direction: int = 1) -> float:
     """
     if direction not in (1, -1):
         raise ModelError(f"direction must be +1 or -1; got {direction!r}.")
-    if isinstance(ref_row, _Mapping):
+    if isinstance(ref_row, Mapping):
         xd, yd = ref_row["xd_d"], ref_row["yd_d"]
     elif len(ref_row) >= 4:
         xd, yd = ref_row[2], ref_row[3]
     else:
         raise ModelError(f"initial_speed needs (x_d, y_d, xd_d, yd_d, ...); got {ref_row!r}.")
-    return float(direction * _math.hypot(xd, yd))
+    return float(direction * math.hypot(xd, yd))
