@@ -148,3 +148,36 @@ def test_gains_json(capsys):
 def test_gains_bad_poles_exit_2(capsys, poles, fragment):
     status, _, err = run(capsys, "gains", "--poles", poles)
     assert status == 2 and fragment in err and "Traceback" not in err
+
+
+PLAN = ["plan", "unicycle", "--x0", "0,0,-1.5708", "--xf", "5,5,-1.5708",
+        "--bound", "v=-0.5:0.5", "--bound", "omega=-1:1", "--N", "20"]
+
+
+def test_plan_json_keys(capsys, tmp_path):
+    figure = tmp_path / "plan.png"
+    status, out, err = run(capsys, *PLAN, "--json", "--plot", str(figure))
+    assert status == 0, err
+    data = json.loads(out)
+    assert {"tf", "cost", "status", "iterations", "solve_seconds", "build_seconds", "times",
+            "states", "inputs"} <= set(data)
+    assert data["status"] == "Solve_Succeeded"
+    assert 14.0 < data["tf"] < 17.0
+    assert max(abs(v) for v in data["inputs"]["v"]) <= 0.5 + 1e-9
+    assert len(data["states"]["x"]) == len(data["times"]) == 21
+    assert figure.stat().st_size > 10_000
+    status, _, err = run(capsys, *PLAN, "--plot", str(figure))  # no silent overwrite
+    assert status == 2 and "--force" in err
+
+
+def test_plan_infeasible_exit_1(capsys):
+    status, _, err = run(capsys, *PLAN, "--tf", "5")
+    assert status == 1 and "Infeasible" in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize("extra, fragment", [
+    (["--bound", "v=1:0"], "v"), (["--bound", "q=-1:1"], "q"), (["--obstacle", "1,2"], "3"),
+])
+def test_plan_bad_input_exit_2(capsys, extra, fragment):
+    status, _, err = run(capsys, *PLAN, *extra)
+    assert status == 2 and fragment in err

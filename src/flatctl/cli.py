@@ -185,6 +185,68 @@ def _register_flatness_gains(sub) -> None:
     p.set_defaults(func=cmd_gains)
 
 
+# ---------------------------------------------------------------- plan
+def _boundary(text: str, what: str):
+    """``0,0,-1.57`` (every state) or ``x=0,y=0`` (a subset by name)."""
+    if "=" not in text:
+        return parse_floats(text, what)
+    out = {}
+    for item in text.split(","):
+        name, sep, value = item.partition("=")
+        if not sep or not name.strip():
+            raise UsageError(f"{what}: expected name=value items like x=0,y=0; got {item!r}.")
+        out[name.strip()] = parse_floats(value, f"{what} {name.strip()}", 1)[0]
+    return out
+
+
+def _bound(text: str) -> tuple[str, tuple[float, float]]:
+    name, sep, rng = text.partition("=")
+    lo, sep2, hi = rng.partition(":")
+    if not sep or not sep2 or not name.strip():
+        raise UsageError(f"--bound: expected NAME=LO:HI like v=-0.5:0.5; got {text!r}.")
+    lo_v = parse_floats(lo, f"--bound {name} low", 1)[0]
+    hi_v = parse_floats(hi, f"--bound {name} high", 1)[0]
+    return name.strip(), (lo_v, hi_v)
+
+
+def cmd_plan(args) -> int:
+    from .ocp import plan, plan_json, plan_report
+    sys_, _ = _load_system_arg(args.target)
+    bounds = dict(_bound(b) for b in args.bound)
+    obstacles = [tuple(parse_floats(o, "--obstacle", 3)) for o in args.obstacle]
+    if args.plot and Path(args.plot).exists() and not args.force:
+        raise FileExistsError(f"--plot {args.plot!r} exists; pass --force to overwrite it "
+                              "or choose another file name.")
+    traj = plan(sys_, _boundary(args.x0, "--x0"), _boundary(args.xf, "--xf"),
+                bounds=bounds, N=args.N, tf=args.tf, time_weight=args.time_weight,
+                obstacles=obstacles, method=args.method)
+    if args.plot:
+        from .plotting import plot_trajectory
+        plot_trajectory(traj, bounds=bounds, obstacles=obstacles, path=args.plot,
+                        overwrite=args.force)
+    _emit(plan_json(traj), plan_report(traj), args.json)
+    return EXIT_OK
+
+
+def _register_plan(sub) -> None:
+    p = sub.add_parser("plan", help="open-loop reference by an optimal control problem "
+                       "(CasADi + IPOPT)")
+    p.add_argument("target", help="'unicycle', 'extended-unicycle' or FILE.toml")
+    p.add_argument("--x0", required=True, help="start: 0,0,-1.5708 or x=0,y=0")
+    p.add_argument("--xf", required=True, help="goal: 5,5,-1.5708 or x=5,y=5")
+    p.add_argument("--bound", action="append", default=[], help="NAME=LO:HI, repeatable")
+    p.add_argument("--tf", type=float, default=None, help="fixed final time (default free)")
+    p.add_argument("--time-weight", type=float, default=1.0)
+    p.add_argument("--N", type=int, default=50, help="number of intervals")
+    p.add_argument("--method", choices=("multiple-shooting", "collocation"),
+                   default="multiple-shooting")
+    p.add_argument("--obstacle", action="append", default=[], help="CX,CY,R, repeatable")
+    p.add_argument("--plot", help="write a figure (PNG or PDF)")
+    p.add_argument("--force", action="store_true", help="overwrite an existing --plot file")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_plan)
+
+
 # ---------------------------------------------------------------- parser
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
@@ -202,10 +264,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 #: Further subcommands register themselves here (name -> adds its parser).
 _EXTRA_COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
-    _register_flatness_gains]
+    _register_flatness_gains, _register_plan]
 
 #: Options whose values may start with '-' (negative numbers such as "-1,-2").
-_VALUE_OPTIONS = ("--poles", "--x0", "--xf", "--goal", "--obstacle", "--bound", "--kp",
+_VALUE_OPTIONS = ("--poles", "--x0", "--xf", "--goal", "--obstacle", "--bound", "--kp", "--tf",
                   "--kd", "--zeta", "--omega-n", "--k1", "--k2", "--k3")
 
 

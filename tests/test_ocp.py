@@ -1,0 +1,250 @@
+"""Tests of flatctl.ocp: the course's reference problem, bounds, an independent plant
+integration, fixed/infeasible final times, obstacles, re-solves and bad input."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import sympy as sp
+from scipy.integrate import solve_ivp
+
+import flatctl as fc
+from flatctl.errors import ModelError, SolveError
+from flatctl.ocp import FEASIBILITY_TOL, Planner, plan, plan_json, plan_report
+
+X0 = [0.0, 0.0, -np.pi / 2]
+XF = [5.0, 5.0, -np.pi / 2]
+BOUNDS = {"v": (-0.5, 0.5), "omega": (-1.0, 1.0)}
+V_MAX, OMEGA_MAX = 0.5, 1.0
+EXT_BOUNDS = {"v": (-0.5, 0.5), "a": (-0.5, 0.5), "omega": (-1.0, 1.0)}
+#: The tracker's reference uses the course's boundary speed v0 = vf = 0.5 (its flat
+#: trajectory): the planned v then stays >= ~0.38, far from det J = v = 0.
+EXT_X0, EXT_XF = [0.0, 0.0, 0.5, -np.pi / 2], [5.0, 5.0, 0.5, -np.pi / 2]
+#: Slack on top of the analytic RK4/Hermite error bounds for IPOPT's tolerance (1e-8)
+#: and solve_ivp's (rtol 1e-11).
+SOLVER_SLACK = 1e-7
+#: The forward (course) branch of the reference problem at N = 50; the continuous
+#: optimum is 16.90 s (N = 200 gives 16.902), Euler N = 20 gives 16.687.
+FORWARD_TF_N50 = (16.85, 17.0)
+#: The backward branch at N = 50 (continuous optimum 14.512 s).
+BACKWARD_TF_N50 = (14.50, 14.53)
+
+
+@pytest.fixture(scope="module")
+def planner():
+    return Planner(fc.unicycle(), bounds=BOUNDS, N=50)
+
+
+@pytest.fixture(scope="module", params=["multiple-shooting", "collocation"])
+def reference(request):
+    """(method, best, forward) trajectories of the course problem at N = 50."""
+    pl = Planner(fc.unicycle(), bounds=BOUNDS, N=50, method=request.param)
+    return request.param, pl.solve(X0, XF), pl.solve(X0, XF, guess="forward")
+
+
+def _rhs(t, x, u):
+    return [u[0] * np.cos(x[2]), u[0] * np.sin(x[2]), u[1]]
+
+
+def _zoh_rollout(traj, per_interval=10):
+    """solve_ivp interval by interval with the held input: (times, states)."""
+    x, ts, xs = traj.states[:, 0], [], []
+    for k in range(traj.N):
+        t = np.linspace(traj.times[k], traj.times[k + 1], per_interval + 1)
+        sol = solve_ivp(_rhs, (t[0], t[-1]), x, args=(traj.inputs[:, k],), t_eval=t,
+                        rtol=1e-11, atol=1e-12)
+        ts.append(t[:-1])
+        xs.append(sol.y[:, :-1])
+        x = sol.y[:, -1]
+    return np.concatenate(ts + [[traj.tf]]), np.hstack(xs + [x[:, None]])
+
+
+def _rk4_tolerance(traj, method):
+    """Error bound of the transcription against the exact plant (ZOH input).
+
+    On an interval with constant (v, omega), theta is linear (RK4 exact) and RK4 on
+    x' = v cos(theta) is Simpson's rule: local error <= h^5 |v| omega^4 / 2880, and x, y
+    do not feed back, so the global error is <= tf h^4 v_max omega_max^4 / 2880. The
+    Hermite cubic inside an interval adds <= h^4 max|x''''| / 384 <= h^4 v omega^3 / 384.
+    """
+    h = traj.tf / traj.N
+    bound = traj.tf * h**4 * V_MAX * OMEGA_MAX**4 / 2880
+    if method == "collocation":
+        bound += h**4 * V_MAX * OMEGA_MAX**3 / 384
+    return bound + SOLVER_SLACK
+
+
+# ---------------------------------------------------------------- the reference problem
+def test_reference_branches(reference):
+    _, best, forward = reference
+    assert BACKWARD_TF_N50[0] < best.tf < BACKWARD_TF_N50[1]
+    assert FORWARD_TF_N50[0] < forward.tf < FORWARD_TF_N50[1]
+    assert best.cost < forward.cost - 1.0
+    assert best.stats["attempt"] == "backward"
+    assert {a["guess"] for a in best.stats["attempts"]} == {"forward", "backward"}
+    # backward all the way; the forward branch reverses briefly at both ends (v < 0)
+    assert np.all(best.inputs[0] < 0) and np.mean(forward.inputs[0] > 0) > 0.8
+
+
+def test_transcriptions_agree_for_the_unicycle(reference):
+    # For the unicycle with held inputs both schemes reduce to Simpson's rule on x, y
+    # (theta is linear), so their optima coincide up to IPOPT's tolerance.
+    _, best, _ = reference
+    other = Planner(fc.unicycle(), bounds=BOUNDS, N=50).solve(X0, XF)
+    assert abs(best.tf - other.tf) < 1e-6
+
+
+def test_bounds_hold_on_dense_resampling(reference):
+    _, best, forward = reference
+    for traj in (best, forward):
+        _, u = traj.at(np.linspace(0.0, traj.tf, 10 * traj.N + 1))
+        assert np.all(np.abs(u[0]) <= V_MAX) and np.all(np.abs(u[1]) <= OMEGA_MAX)
+
+
+def test_boundary_conditions_hold(reference):
+    _, best, _ = reference
+    assert np.allclose(best.states[:, 0], X0, atol=FEASIBILITY_TOL)
+    assert np.allclose(best.states[:, -1], XF, atol=FEASIBILITY_TOL)
+    assert best.stats["max_violation"] <= FEASIBILITY_TOL
+
+
+def test_plant_reproduces_states(reference):
+    method, best, forward = reference
+    for traj in (best, forward):
+        t, x_ivp = _zoh_rollout(traj)
+        x_traj, _ = traj.at(t)
+        assert np.max(np.abs(x_ivp - x_traj)) <= _rk4_tolerance(traj, method)
+
+
+def test_extended_unicycle_reference_for_the_tracker():
+    traj = plan(fc.extended_unicycle(), EXT_X0, EXT_XF, bounds=EXT_BOUNDS, N=50)
+    assert 17.5 < traj.tf < 18.5
+    v = traj.states[traj.state_names.index("v")]
+    assert v.min() > 0.3  # J = [[cos, -v sin], [sin, v cos]] stays regular
+    _, u = traj.at(np.linspace(0.0, traj.tf, 10 * traj.N + 1))
+    assert np.all(np.abs(u[0]) <= 0.5) and np.all(np.abs(u[1]) <= 1.0)
+
+
+# ---------------------------------------------------------------- fixed tf
+def test_fixed_tf_15_is_found_backwards():
+    traj = plan(fc.unicycle(), X0, XF, bounds=BOUNDS, N=50, tf=15.0)
+    assert traj.tf == 15.0
+    assert traj.stats["attempt"] == "backward"
+    assert np.all(traj.inputs[0] <= 0)
+    assert np.allclose(traj.states[:, -1], XF, atol=FEASIBILITY_TOL)
+
+
+def test_infeasible_tf_raises_with_status():
+    with pytest.raises(SolveError) as info:
+        plan(fc.unicycle(), X0, XF, bounds=BOUNDS, N=20, tf=5.0)
+    err = info.value
+    assert err.status is not None and err.status not in ("Solve_Succeeded",)
+    assert "tf 5 s" in str(err) and err.stats["attempts"]
+
+
+# ---------------------------------------------------------------- obstacles
+def test_obstacle_clearance_on_dense_resampling():
+    obstacle = (2.5, 2.5, 0.6)
+    pl = Planner(fc.unicycle(), bounds=BOUNDS, N=50, obstacles=[obstacle])
+    traj = pl.solve(X0, XF)
+    x, _ = traj.at(np.linspace(0.0, traj.tf, 100 * traj.N + 1))
+    gap = np.hypot(x[0] - obstacle[0], x[1] - obstacle[1]) - obstacle[2]
+    assert gap.min() >= 0.0
+    assert gap.min() < 0.05  # the obstacle is active: the free path crosses it
+    assert "min clearance" in plan_report(traj)
+
+
+def test_start_inside_obstacle_is_rejected():
+    pl = Planner(fc.unicycle(), bounds=BOUNDS, N=10, obstacles=[(0.0, 0.1, 0.5)])
+    with pytest.raises(ValueError, match="start .* inside the obstacle"):
+        pl.solve(X0, XF)
+
+
+# ---------------------------------------------------------------- re-solves
+def test_warm_resolve_matches_cold(planner):
+    planner.solve(X0, XF)
+    x0 = [0.2, -0.1, -np.pi / 2]
+    warm = planner.solve(x0, XF)
+    cold = planner.solve(x0, XF, warm=False)
+    assert warm.stats["attempt"] == "warm"
+    assert abs(warm.cost - cold.cost) < 1e-6
+    assert np.allclose(warm.states[:, 0], x0, atol=FEASIBILITY_TOL)
+
+
+def test_subset_boundary_conditions(planner):
+    free_heading = planner.solve(X0, {"x": 5.0, "y": 5.0}, warm=False)
+    assert np.allclose(free_heading.states[:2, -1], [5.0, 5.0], atol=FEASIBILITY_TOL)
+    assert free_heading.cost < planner.solve(X0, XF, warm=False).cost
+    assert dict(free_heading.problem.xf) == {"x": 5.0, "y": 5.0}
+
+
+def test_guess_from_a_trajectory(planner):
+    first = planner.solve(X0, XF, warm=False)
+    again = planner.solve(X0, XF, guess=first)
+    assert again.stats["attempt"] == "guess" and abs(again.tf - first.tf) < 1e-6
+
+
+def test_system_with_parameters_and_no_planar_structure():
+    v, u, m = sp.symbols("v u m")
+    sys = fc.System.create("mass", ["x", "v"], ["u"], {"x": v, "v": u / m}, ["m"],
+                           positive=["m"])
+    traj = plan(sys, [0, 0], [1, 0], bounds={"u": (-1, 1)}, N=20, tf=3.0, params={"m": 2.0})
+    assert np.allclose(traj.states[:, -1], [1.0, 0.0], atol=FEASIBILITY_TOL)
+    assert traj.params.tolist() == [2.0]
+
+
+# ---------------------------------------------------------------- CLI glue
+def test_plan_json_and_report(planner):
+    traj = planner.solve(X0, XF)
+    doc = plan_json(traj)
+    for key in ("tf", "cost", "status", "iterations", "solve_seconds", "build_seconds",
+                "times", "states", "inputs"):
+        assert key in doc
+    assert set(doc["states"]) == {"x", "y", "theta"} and len(doc["inputs"]["v"]) == 51
+    assert json.loads(json.dumps(doc))["problem"]["free_tf"] is True
+    assert "Solve_Succeeded" in plan_report(traj)
+
+
+# ---------------------------------------------------------------- bad input
+@pytest.mark.parametrize("kwargs, error, words", [
+    ({"bounds": {"speed": (0, 1)}}, ModelError, "'speed'"),
+    ({"bounds": {"v": (1, -1)}}, ValueError, "lo > hi"),
+    ({"bounds": {"v": (float("nan"), 1)}}, ValueError, "not a usable interval"),
+    ({"N": 1}, ValueError, "N .* >= 2"),
+    ({"N": 2.5}, ValueError, "N .* integer"),
+    ({"tf": 0.0}, ValueError, "tf must be > 0"),
+    ({"tf": -3.0}, ValueError, "tf must be > 0"),
+    ({"tf": float("inf")}, ValueError, "tf must be finite"),
+    ({"obstacles": [(1, 1, 0)]}, ValueError, "radius r = 0"),
+    ({"obstacles": [(1, float("nan"), 1)]}, ValueError, "finite"),
+    ({"method": "pseudospectral"}, ValueError, "method must be one of"),
+    ({"time_weight": 0.0}, ValueError, "time_weight"),
+    ({"R": np.eye(3)}, ValueError, "R must be a finite 2x2"),
+    ({"params": {"k": 1.0}}, ModelError, "unknown \\['k'\\]"),
+])
+def test_bad_problem(kwargs, error, words):
+    with pytest.raises(error, match=words):
+        Planner(fc.unicycle(), **{"bounds": BOUNDS, "N": 10, **kwargs})
+
+
+@pytest.mark.parametrize("x0, error, words", [
+    ([0.0, 0.0], ValueError, "all 3 states"),
+    ([0.0, float("nan"), 0.0], ValueError, "x0\\['y'\\] must be finite"),
+    ({"z": 1.0}, ModelError, "'z'"),
+    ([0.0, 0.0, "a"], ValueError, "must be a number"),
+])
+def test_bad_boundary(planner, x0, error, words):
+    with pytest.raises(error, match=words):
+        planner.solve(x0, XF)
+
+
+def test_bad_guess_and_system(planner):
+    with pytest.raises(ModelError, match="guess must be"):
+        planner.solve(X0, XF, guess="sideways")
+    with pytest.raises(ModelError, match="System"):
+        Planner("unicycle")
+    with pytest.raises(ValueError, match="outside its bounds"):
+        Planner(fc.extended_unicycle(), bounds=EXT_BOUNDS, N=10).solve(
+            [0, 0, 0.9, 0], EXT_XF)
