@@ -1,8 +1,15 @@
 """Matplotlib figures of flatctl results.
 
-:func:`plot_trajectory` draws a planned reference x_d(t), u_d(t) (section 3.1, step 1):
-the path in the plane with heading arrows, start and goal, disc obstacles, and the
-inputs (zero-order hold) against time with their bounds. Figures are built on the
+- :func:`plot_trajectory` — a planned reference x_d(t), u_d(t) (section 3.1, step 1): the
+  path in the plane with heading arrows, start and goal, disc obstacles, and the inputs
+  (zero-order hold) against time with their bounds.
+- :func:`plot_paths`, :func:`plot_states`, :func:`plot_inputs`, :func:`plot_lyapunov`,
+  :func:`plot_tracking_error` — closed-loop simulations (:mod:`flatctl.simulate`): paths
+  with heading arrows and start/goal marks, states and inputs against time (with units and
+  bounds), V(t) of a pose run (3.10) on a log scale, the tracking error of (3.5).
+
+Every function returns the Figure; ``path=`` saves it as PNG or PDF (never over an
+existing file unless ``overwrite=True``). Figures are built on the
 non-interactive Agg canvas, never through pyplot's global state, so plotting works on
 machines without a display and does not open windows.
 """
@@ -20,7 +27,19 @@ from matplotlib.patches import Circle
 from .trajectory import Trajectory
 from .transcription import planar_structure
 
-__all__ = ["plot_trajectory"]
+__all__ = [
+    "label_with_unit",
+    "plot_inputs",
+    "plot_lyapunov",
+    "plot_paths",
+    "plot_states",
+    "plot_tracking_error",
+    "plot_trajectory",
+]
+
+#: Units of the names flatctl's built-in models use (SI; angles in rad).
+UNITS = {"x": "m", "y": "m", "v": "m/s", "theta": "rad", "omega": "rad/s", "a": "m/s²",
+         "rho": "m", "alpha": "rad", "delta": "rad", "t": "s"}
 
 _FORMATS = (".png", ".pdf")
 _ARROWS = 15
@@ -55,7 +74,8 @@ def _draw_path(ax, traj: Trajectory, obstacles, margin: float) -> None:
         ax.add_patch(Circle((cx, cy), r, color="tab:gray", alpha=0.5))
         if margin > 0:
             ax.add_patch(Circle((cx, cy), r + margin, fill=False, ls=":", color="tab:gray"))
-    ax.set(xlabel="x", ylabel="y", title=f"{traj.system.name}: path, tf = {traj.tf:.4g} s")
+    ax.set(xlabel="x [m]", ylabel="y [m]",
+           title=f"{traj.system.name}: path, tf = {traj.tf:.4g} s")
     ax.set_aspect("equal", adjustable="datalim")
     ax.grid(True)
     ax.legend(loc="best", fontsize="small")
@@ -68,7 +88,9 @@ def _draw_inputs(ax, traj: Trajectory, bounds: Mapping) -> None:
         for value in bounds.get(name, ()):
             if value is not None and np.isfinite(value):
                 ax.axhline(value, ls="--", lw=1, color=line.get_color())
-    ax.set(xlabel="t [s]", ylabel="input", title="inputs (zero-order hold) and bounds")
+    ax.set(xlabel="t [s]", ylabel="input [" + ", ".join(
+        UNITS.get(n, "-") for n in traj.input_names) + "]",
+        title="inputs (zero-order hold) and bounds")
     ax.grid(True)
     ax.legend(loc="best", fontsize="small")
 
@@ -135,3 +157,174 @@ def plot_trajectory(traj: Trajectory, *, bounds: Mapping | None = None,
     if path is not None:
         _save(fig, path, overwrite)
     return fig
+
+
+# ---------------------------------------------------------------- simulations
+def label_with_unit(name: str) -> str:
+    """``'v'`` -> ``'v [m/s]'`` for the names in :data:`UNITS`."""
+    return f"{name} [{UNITS[name]}]" if name in UNITS else name
+
+
+def _figure(nrows: int = 1, ncols: int = 1, size=(7.0, 4.5)):
+    fig = Figure(figsize=size, layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig, fig.subplots(nrows, ncols, squeeze=False)
+
+
+def _finish(fig: Figure, path, overwrite: bool) -> Figure:
+    if path is not None:
+        _save(fig, path, overwrite)
+    return fig
+
+
+def _as_list(results) -> list:
+    return list(results) if isinstance(results, (list, tuple)) else [results]
+
+
+def _labels(results, labels) -> list[str]:
+    if labels is None:
+        return [r.controller for r in results] if len(results) > 1 else [""]
+    if len(labels) != len(results):
+        raise ValueError(f"{len(labels)} labels for {len(results)} results; give one each.")
+    return list(labels)
+
+
+def _path_of(ax, res, label: str, color, arrows: int) -> None:
+    names = list(res.state_names)
+    ix, iy = names.index("x"), names.index("y")
+    xy = res.states[:, [ix, iy]]
+    ax.plot(xy[:, 0], xy[:, 1], "-", lw=1.5, color=color, label=label or "path")
+    if "theta" in names:
+        pick = np.linspace(0, res.steps, arrows).round().astype(int)
+        th = res.states[pick, names.index("theta")]
+        ax.quiver(xy[pick, 0], xy[pick, 1], np.cos(th), np.sin(th), angles="xy",
+                  color=color, width=0.004, scale=25, alpha=0.8)
+    ax.plot(*xy[0], "o", ms=8, color=color, mec="k")
+
+
+def plot_paths(results, *, labels: Sequence[str] | None = None, goal=None,
+               obstacles: Sequence = (), reference=None, arrows: int = 12, path=None,
+               overwrite: bool = False) -> Figure:
+    """Paths in the plane of one or several simulations, with heading arrows.
+
+    Start points are circles; the goal (given, or the pose runs' own) a red square with
+    its heading; ``reference`` (a SimulationResult of a tracking run, or an (n, >=2)
+    array of x_d, y_d) a dashed line; obstacles grey discs.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from flatctl.simresult import SimulationResult
+    >>> r = SimulationResult("unicycle", "pose", np.arange(3.0), np.zeros((3, 3)),
+    ...                      np.zeros((2, 2)), np.zeros((2, 2)), ("x", "y", "theta"),
+    ...                      ("v", "omega"))
+    >>> plot_paths(r, goal=(0, 0, 0)).axes[0].get_xlabel()
+    'x [m]'
+    """
+    results = _as_list(results)
+    fig, ax = _figure(size=(6.5, 6.0))
+    ax = ax[0, 0]
+    colors = [f"C{i % 10}" for i in range(len(results))]
+    for res, label, color in zip(results, _labels(results, labels), colors):
+        _path_of(ax, res, label, color, arrows)
+    if reference is not None:
+        ref = reference.reference if hasattr(reference, "reference") else reference
+        ref = np.asarray(ref, dtype=float)
+        ax.plot(ref[:, 0], ref[:, 1], "k--", lw=1.2, label="reference")
+    goals = [goal] if goal is not None else [r.goal for r in results if r.goal is not None]
+    for g in {tuple(np.round(g, 12)) for g in goals}:
+        ax.plot(g[0], g[1], "s", ms=10, color="tab:red", mec="k", label="goal")
+        if len(g) > 2:
+            ax.quiver(g[0], g[1], np.cos(g[2]), np.sin(g[2]), color="tab:red", scale=12)
+    for cx, cy, r in obstacles:
+        ax.add_patch(Circle((cx, cy), r, color="tab:gray", alpha=0.5))
+    ax.set(xlabel="x [m]", ylabel="y [m]", title="paths (circle: start)")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.grid(True)
+    _dedupe_legend(ax)
+    return _finish(fig, path, overwrite)
+
+
+def _dedupe_legend(ax) -> None:
+    handles, labels = ax.get_legend_handles_labels()
+    seen = {}
+    for h, lab in zip(handles, labels):
+        seen.setdefault(lab, h)
+    if seen:
+        ax.legend(seen.values(), seen.keys(), loc="best", fontsize="small")
+
+
+def plot_states(result, *, path=None, overwrite: bool = False) -> Figure:
+    """Each state against time, one panel per state, with units."""
+    n = len(result.state_names)
+    fig, axes = _figure(n, 1, size=(7.0, 1.8 * n + 0.8))
+    for k, name in enumerate(result.state_names):
+        ax = axes[k, 0]
+        ax.plot(result.times, result.states[:, k], lw=1.3)
+        ax.set_ylabel(label_with_unit(name))
+        ax.grid(True)
+    axes[-1, 0].set_xlabel("t [s]")
+    axes[0, 0].set_title(f"states: {result.controller} on {result.system}")
+    return _finish(fig, path, overwrite)
+
+
+def plot_inputs(result, *, bounds: Mapping | None = None, applied: bool = True,
+                path=None, overwrite: bool = False) -> Figure:
+    """Commanded (and applied, when noisy) inputs against time with their bounds."""
+    bounds = dict(bounds or {})
+    n = len(result.input_names)
+    fig, axes = _figure(n, 1, size=(7.0, 2.0 * n + 0.8))
+    t = result.times[:-1]
+    noisy = applied and not np.array_equal(result.applied, result.inputs)
+    for k, name in enumerate(result.input_names):
+        ax = axes[k, 0]
+        if noisy:
+            ax.plot(t, result.applied[:, k], lw=0.5, color="0.7", label="applied (noisy)")
+        ax.plot(t, result.inputs[:, k], drawstyle="steps-post", lw=1.3, label="commanded")
+        for value in bounds.get(name, ()):
+            if value is not None and np.isfinite(value):
+                ax.axhline(value, ls="--", lw=1, color="tab:red", label="bound")
+        ax.set_ylabel(label_with_unit(name))
+        ax.grid(True)
+        _dedupe_legend(ax)
+    axes[-1, 0].set_xlabel("t [s]")
+    axes[0, 0].set_title(f"inputs: {result.controller} on {result.system}")
+    return _finish(fig, path, overwrite)
+
+
+def plot_lyapunov(results, *, labels: Sequence[str] | None = None, path=None,
+                  overwrite: bool = False) -> Figure:
+    """V(t) (3.10) of pose runs on a log scale."""
+    results = [r for r in _as_list(results)]
+    missing = [i for i, r in enumerate(results) if r.V is None]
+    if missing:
+        raise ValueError(f"results {missing} carry no V(t): only pose runs do. Fix: pass "
+                         "simulations of a PoseController.")
+    fig, ax = _figure()
+    ax = ax[0, 0]
+    for res, label in zip(results, _labels(results, labels)):
+        ax.semilogy(res.times, np.maximum(res.V, 1e-300), lw=1.3, label=label or "V")
+    ax.set(xlabel="t [s]", ylabel="V (3.10)", title="Lyapunov function along the runs")
+    ax.grid(True, which="both", alpha=0.5)
+    _dedupe_legend(ax)
+    return _finish(fig, path, overwrite)
+
+
+def plot_tracking_error(results, *, labels: Sequence[str] | None = None, log: bool = False,
+                        path=None, overwrite: bool = False) -> Figure:
+    """|p - p_d| against time for tracking runs (e.g. open loop versus closed loop)."""
+    results = _as_list(results)
+    missing = [i for i, r in enumerate(results) if r.tracking_error is None]
+    if missing:
+        raise ValueError(f"results {missing} carry no tracking error: only runs with a "
+                         "reference do. Fix: pass simulations made with reference=...")
+    fig, ax = _figure()
+    ax = ax[0, 0]
+    for res, label in zip(results, _labels(results, labels)):
+        err = np.hypot(res.tracking_error[:, 0], res.tracking_error[:, 1])
+        rms = f" (RMS {res.rms_error:.3g} m)" if res.rms_error is not None else ""
+        (ax.semilogy if log else ax.plot)(res.times, err, lw=1.3, label=(label or "") + rms)
+    ax.set(xlabel="t [s]", ylabel="|p - p_d| [m]", title="tracking error")
+    ax.grid(True, which="both", alpha=0.5)
+    _dedupe_legend(ax)
+    return _finish(fig, path, overwrite)
