@@ -181,3 +181,85 @@ def test_plan_infeasible_exit_1(capsys):
 def test_plan_bad_input_exit_2(capsys, extra, fragment):
     status, _, err = run(capsys, *PLAN, *extra)
     assert status == 2 and fragment in err
+
+
+def test_codegen_pose_check_and_no_overwrite(capsys, tmp_path):
+    out = tmp_path / "c"
+    status, text, err = run(capsys, "codegen", "pose", "--out", str(out), "--k1", "0.5",
+                            "--check", "--json")
+    assert status == 0, err
+    data = json.loads(text)
+    assert (out / "pose_controller.c").exists() and (out / "pose_controller.h").exists()
+    assert "pose_controller_K1 = 0.5" in (out / "pose_controller.c").read_text()
+    assert json.dumps(data).count("passed") >= 1
+    before = (out / "pose_controller.c").read_text()
+    status, _, err = run(capsys, "codegen", "pose", "--out", str(out), "--k1", "0.9")
+    assert status == 2 and "--force" in err
+    assert (out / "pose_controller.c").read_text() == before   # nothing lost
+
+
+@pytest.mark.parametrize("argv, fragment", [
+    (["codegen", "tracker", "--out", "x"], "--kp"),
+    (["codegen", "pose", "--out", "x", "--name", "int"], "int"),
+    (["codegen", "tracker", "--out", "x", "--kp", "2", "--kd", "2", "--poles", "-1,-2"],
+     "not both"),
+])
+def test_codegen_bad_input(capsys, tmp_path, argv, fragment):
+    argv = [a if a != "x" else str(tmp_path / "x") for a in argv]
+    status, _, err = run(capsys, *argv)
+    assert status == 2 and fragment in err
+
+
+def test_simulate_pose_json(capsys):
+    status, out, err = run(capsys, "simulate", "pose", "--x0", "-1,-1,0", "--tf", "40",
+                           "--json")
+    assert status == 0, err
+    data = json.loads(out)
+    assert {"final_state", "final_position_error", "final_heading_error", "steps",
+            "sim_seconds"} <= set(data)
+    assert data["steps"] == 8000 and data["final_position_error"] < 1e-3
+    assert data["final_heading_error"] < 1e-2
+
+
+def test_simulate_pose_monte_carlo(capsys):
+    status, out, err = run(capsys, "simulate", "pose", "--monte-carlo", "50", "--box", "10",
+                           "--seed", "1", "--dt", "0.01", "--json")
+    assert status == 0, err
+    data = json.loads(out)
+    assert data["converged_fraction"] == 1.0 and data["runs"] == 50
+    assert {"worst", "worst_x0", "worst_position_error"} <= set(data)
+
+
+def test_simulate_track_json(capsys):
+    status, out, err = run(capsys, "simulate", "track", "--noise", "0.447", "--seed", "3",
+                           "--dt", "0.01", "--json")
+    assert status == 0, err
+    data = json.loads(out)
+    assert {"rms_error", "final_error", "steps"} <= set(data)
+    assert data["rms_error"] < 0.1
+
+
+def test_simulate_bad_input(capsys):
+    status, _, err = run(capsys, "simulate", "pose")
+    assert status == 2 and "--x0" in err
+    status, _, err = run(capsys, "simulate", "pose", "--x0", "0,0,nan")
+    assert status == 2 and "finite" in err
+
+
+def test_demo_writes_everything_and_refuses_to_overwrite(capsys, tmp_path):
+    out = tmp_path / "demo"
+    status, text, err = run(capsys, "demo", "--out", str(out), "--monte-carlo", "20",
+                            "--json")
+    assert status == 0, err
+    data = json.loads(text)
+    assert data["verdict"] == "negative semidefinite" and data["asymptotically_stable"]
+    assert data["det"] == "v" and data["kp"] == pytest.approx(2.0)
+    assert data["monte_carlo"]["converged_fraction"] == 1.0
+    assert data["tracking"]["closed_rms"] < data["tracking"]["open_rms"] / 5
+    for p in ("plan.png", "parking_paths.png", "parking_lyapunov.png", "tracking_paths.png",
+              "tracking_error.png", "c/pose_controller.c", "c/tracker.h"):
+        assert (out / p).exists(), p
+    stamp = (out / "plan.png").stat().st_mtime_ns
+    status, _, err = run(capsys, "demo", "--out", str(out))
+    assert status == 2 and "--force" in err
+    assert (out / "plan.png").stat().st_mtime_ns == stamp

@@ -24,8 +24,8 @@ Conversions are memoised per sub-expression and run without recursion, so large
 expressions whose sub-trees are shared convert in time linear in their number of
 distinct nodes and give a CasADi graph of the same size.
 
-:data:`REFERENCE_MODULES` gives ``sympy.lambdify`` numpy twins of every guarded node,
-for independent cross-checks of what the bridge builds.
+:data:`REFERENCE_MODULES` makes ``sympy.lambdify`` evaluate the same symbolic vocabulary
+with numpy (wrap with the same correction step), for independent cross-checks.
 """
 
 from __future__ import annotations
@@ -38,10 +38,18 @@ import sympy as sp
 from sympy.core.function import AppliedUndef
 
 from .errors import CodegenError
-from .functions import wrap_angle
+from .functions import NUMPY_MODULES, np_wrap_angle, wrap_angle
 
-__all__ = ["to_casadi", "casadi_function", "system_function", "unsupported",
-           "np_wrap_angle_strict", "REFERENCE_MODULES", "SINC_SERIES_BELOW", "SUPPORTED"]
+__all__ = [
+    "REFERENCE_MODULES",
+    "SINC_SERIES_BELOW",
+    "SUPPORTED",
+    "casadi_function",
+    "np_wrap_angle_strict",
+    "system_function",
+    "to_casadi",
+    "unsupported",
+]
 
 #: |x| below this uses the Taylor series of sin(x)/x. At 1e-4 the series
 #: 1 - x^2/6 + x^4/120 has error < x^6/5040 ~ 2e-28, far below double precision.
@@ -71,10 +79,11 @@ SUPPORTED = tuple(sorted(
 
 # ---------------------------------------------------------------- guarded primitives
 def _sinc(x):
+    # sin(x) itself (not sin of the guarded divisor) so that a cos(x) nearby -- as in
+    # (3.11) -- fuses with it into one sincos call in the generated C.
     small = ca.fabs(x) < SINC_SERIES_BELOW
     series = 1 - x**2 / 6 + x**4 / 120
-    safe = ca.if_else(small, 1.0, x)
-    return ca.if_else(small, series, ca.sin(safe) / safe)
+    return ca.if_else(small, series, ca.sin(x) / ca.if_else(small, 1.0, x))
 
 
 def _wrap(x):
@@ -83,33 +92,13 @@ def _wrap(x):
     return ca.if_else(y <= -np.pi, y + _TWO_PI, y)
 
 
-def np_wrap_angle_strict(x):
-    """numpy twin of the bridge's wrap: the ceiling formula plus one correction step.
-
-    Equal to :func:`flatctl.functions.np_wrap_angle` wherever that lands in (-pi, pi];
-    where it does not (one ulp above -pi, some huge arguments) this one shifts by 2*pi.
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> float(np_wrap_angle_strict(-np.pi)), float(np_wrap_angle_strict(np.nextafter(-np.pi, 0)))
-    (3.141592653589793, -3.1415926535897927)
-    """
-    x = np.asarray(x, dtype=float)
-    y = x - _TWO_PI * np.ceil((x - np.pi) / _TWO_PI)
-    y = np.where(y > np.pi, y - _TWO_PI, y)
-    return np.where(y <= -np.pi, y + _TWO_PI, y)
+#: The numpy twin of the bridge's wrap (kept under this name for callers).
+np_wrap_angle_strict = np_wrap_angle
 
 
-def _np_sinc(x):
-    x = np.asarray(x, dtype=float)
-    small = np.abs(x) < SINC_SERIES_BELOW
-    safe = np.where(small, 1.0, x)
-    return np.where(small, 1 - x**2 / 6 + x**4 / 120, np.sin(safe) / safe)
-
-
-#: ``modules=`` for ``sympy.lambdify``: numpy twins of the bridge's guarded nodes.
-REFERENCE_MODULES = [{"wrap_angle": np_wrap_angle_strict, "sinc": _np_sinc}, "numpy"]
+#: ``modules=`` for ``sympy.lambdify``: the numpy twin of the bridge's wrap, then numpy
+#: (whose printer evaluates ``sinc(X)`` as ``numpy.sinc(X/pi)``, exact at 0).
+REFERENCE_MODULES = NUMPY_MODULES
 
 
 # ---------------------------------------------------------------- removable singularities
@@ -144,7 +133,7 @@ def _split_sinc(e: sp.Mul):
     for base in [b for b in powers if isinstance(b, sp.sin)]:
         p, arg = powers[base], base.args[0]
         coeff, x_pow = arg.as_coeff_Mul()
-        x_pows = {b: ex for b, ex in (f.as_base_exp() for f in sp.Mul.make_args(x_pow))}
+        x_pows = dict(f.as_base_exp() for f in sp.Mul.make_args(x_pow))
         if not p.is_Integer or p <= 0 or not all(ex.is_Integer for ex in x_pows.values()):
             continue
         m = int(p)
@@ -201,7 +190,8 @@ class _Converter:
             out = v if out is None else out * v
         return ca.SX(1.0) if out is None else out
 
-    def _node(self, e, root):  # noqa: C901  (one flat dispatch on the node type)
+    def _node(self, e, root):
+        """SX of node ``e`` (its children are converted already); atoms and arithmetic."""
         c = self.cache
         if isinstance(e, sp.Symbol):
             return self._symbol(e)
@@ -222,30 +212,33 @@ class _Converter:
             return self._pow(c[e.args[0]], e.args[1], c)
         if type(e) in _UNARY:
             return _UNARY[type(e)](c[e.args[0]])
+        return self._function_node(e, root)
+
+    def _function_node(self, e, root):
+        """atan2, the guards (sinc, wrap, Min/Max, Piecewise), Mod, Heaviside, logic."""
+        c = self.cache
+        args = [c[a] for a in _children(e)]
         if isinstance(e, sp.atan2):
-            return ca.atan2(c[e.args[0]], c[e.args[1]])
+            return ca.atan2(*args)
         if isinstance(e, sp.sinc):
-            return _sinc(c[e.args[0]])
+            return _sinc(args[0])
         if isinstance(e, wrap_angle):
-            return _wrap(c[e.args[0]])
+            return _wrap(args[0])
         if isinstance(e, (sp.Max, sp.Min)):
-            op = ca.fmax if isinstance(e, sp.Max) else ca.fmin
-            return _fold(op, [c[a] for a in e.args])
+            return _fold(ca.fmax if isinstance(e, sp.Max) else ca.fmin, args)
         if isinstance(e, sp.Piecewise):
             return self._piecewise(e)
         if isinstance(e, sp.Mod):
-            a, b = c[e.args[0]], c[e.args[1]]
-            return a - b * ca.floor(a / b)
+            return args[0] - args[1] * ca.floor(args[0] / args[1])
         if isinstance(e, sp.Heaviside):
-            x, h0 = c[e.args[0]], (c[e.args[1]] if len(e.args) > 1 else ca.SX(0.5))
-            return ca.if_else(x > 0, 1.0, ca.if_else(x < 0, 0.0, h0))
+            h0 = args[1] if len(args) > 1 else ca.SX(0.5)
+            return ca.if_else(args[0] > 0, 1.0, ca.if_else(args[0] < 0, 0.0, h0))
         if type(e) in _RELATIONS:
-            return _RELATIONS[type(e)](c[e.lhs], c[e.rhs])
+            return _RELATIONS[type(e)](*args)
         if isinstance(e, (sp.And, sp.Or)):
-            return _fold(ca.logic_and if isinstance(e, sp.And) else ca.logic_or,
-                         [c[a] for a in e.args])
+            return _fold(ca.logic_and if isinstance(e, sp.And) else ca.logic_or, args)
         if isinstance(e, sp.Not):
-            return ca.logic_not(c[e.args[0]])
+            return ca.logic_not(args[0])
         raise _unsupported_error(root)
 
     def _symbol(self, s):
@@ -253,9 +246,10 @@ class _Converter:
             return self.mapping[s]
         known = sorted(k.name for k in self.mapping)
         twin = [k for k in self.mapping if k.name == s.name]
-        hint = (f" A symbol named {s.name!r} is known with other assumptions "
-                f"({twin[0].assumptions0}); build the expression from those symbols."
-                if twin else " Fix: add it to the inputs or substitute a value.")
+        hint = (f" A symbol named {s.name!r} is known, but with other assumptions "
+                f"(real={twin[0].is_real} there, real={s.is_real} here). Fix: build the "
+                "expression from the system's own symbols." if twin else
+                " Fix: add it to the inputs or substitute a value.")
         raise CodegenError(f"Symbol {s.name!r} has no CasADi counterpart here; known: "
                            f"{known}.{hint}")
 
@@ -421,7 +415,7 @@ def system_function(sys) -> ca.Function:
     --------
     >>> from flatctl.models import unicycle
     >>> f = system_function(unicycle())
-    >>> [float(v) for v in f([0, 0, 0], [1, 0], [])]
+    >>> f([0, 0, 0], [1, 0], []).full().ravel().tolist()
     [1.0, 0.0, 0.0]
     """
     return casadi_function(

@@ -247,6 +247,165 @@ def _register_plan(sub) -> None:
     p.set_defaults(func=cmd_plan)
 
 
+# ---------------------------------------------------------------- simulate, demo
+def _pose_controller(args):
+    from .controllers import PoseController
+    goal = tuple(parse_floats(args.goal, "--goal", 3))
+    return PoseController(k1=args.k1, k2=args.k2, k3=args.k3, v_max=args.v_max,
+                          omega_max=args.omega_max, goal=goal)
+
+
+def _simulate_pose(args) -> tuple[dict, str]:
+    from .models import unicycle
+    from .simulate import monte_carlo, simulate
+    pose = _pose_controller(args)
+    tf = 25.0 if args.tf is None else args.tf
+    if args.monte_carlo:
+        import numpy as np
+        rng = np.random.default_rng(args.seed)
+        half, g = args.box / 2.0, pose.goal
+        x0s = np.column_stack([g[0] + rng.uniform(-half, half, args.monte_carlo),
+                               g[1] + rng.uniform(-half, half, args.monte_carlo),
+                               rng.uniform(-np.pi, np.pi, args.monte_carlo)])
+        mc = monte_carlo(unicycle(), pose, x0s, tf=60.0 if args.tf is None else args.tf,
+                         dt=args.dt, progress=None if not args.json else False)
+        return mc.to_json(), str(mc)
+    if args.x0 is None:
+        raise UsageError("simulate pose needs --x0 X,Y,THETA (or --monte-carlo N).")
+    res = simulate(unicycle(), pose, parse_floats(args.x0, "--x0", 3), tf=tf, dt=args.dt,
+                   noise_std=args.noise, seed=args.seed)
+    if args.plot:
+        from .plotting import plot_paths
+        plot_paths(res, goal=pose.goal, path=args.plot, overwrite=args.force)
+    return res.to_json(), str(res)
+
+
+def _simulate_track(args) -> tuple[dict, str]:
+    from .controllers import FlatTracker
+    from .demo import course_reference
+    from .models import extended_unicycle
+    from .simulate import simulate
+    traj = course_reference()
+    trk = FlatTracker(kp=args.kp, kd=args.kd, v_min=1e-3)
+    res = simulate(extended_unicycle(), trk, traj.states[:, 0],
+                   tf=traj.tf if args.tf is None else args.tf, dt=args.dt, reference=traj,
+                   noise_std=args.noise, seed=args.seed)
+    if args.plot:
+        from .plotting import plot_paths
+        plot_paths(res, reference=traj.states[[0, 1]].T, path=args.plot,
+                   overwrite=args.force)
+    return res.to_json(), str(res)
+
+
+def cmd_simulate(args) -> int:
+    if args.plot and Path(args.plot).exists() and not args.force:
+        raise FileExistsError(f"--plot {args.plot!r} exists; pass --force to overwrite it.")
+    if args.monte_carlo is not None and (args.monte_carlo < 1 or args.box <= 0):
+        raise UsageError(f"--monte-carlo needs N >= 1 and --box > 0; got "
+                         f"{args.monte_carlo} and {args.box}.")
+    data, text = (_simulate_pose if args.kind == "pose" else _simulate_track)(args)
+    _emit(data, text, args.json)
+    return EXIT_OK
+
+
+def cmd_demo(args) -> int:
+    from .demo import run_demo
+    rep = run_demo(args.out, force=args.force, seed=args.seed,
+                   monte_carlo_runs=args.monte_carlo)
+    _emit(rep.to_json(), rep.report(), args.json)
+    codegen = rep.numbers["codegen"]
+    failed = [k for k, v in codegen.items() if isinstance(v, dict) and not v["passed"]]
+    return EXIT_REFUTED if failed else EXIT_OK
+
+
+def _register_simulate_demo(sub) -> None:
+    p = sub.add_parser("simulate", help="closed-loop simulation (compiled RK4 rollout)")
+    p.add_argument("kind", choices=("pose", "track"))
+    p.add_argument("--x0", help="pose: start X,Y,THETA")
+    p.add_argument("--goal", default="0,0,0", help="pose: goal X,Y,THETA (default 0,0,0)")
+    p.add_argument("--tf", type=float, default=None,
+                   help="final time, s (pose 25, Monte Carlo 60, track: the reference's)")
+    p.add_argument("--dt", type=float, default=0.005, help="sample time, s")
+    p.add_argument("--noise", type=float, default=0.0, help="input noise std")
+    p.add_argument("--seed", type=int, default=None)
+    p.add_argument("--monte-carlo", type=int, default=None, metavar="N",
+                   help="pose: N random starts in a box around the goal")
+    p.add_argument("--box", type=float, default=10.0, help="Monte Carlo box side, m")
+    for name, default in (("k1", 0.4), ("k2", 0.8), ("k3", 0.8), ("v-max", 0.5),
+                          ("omega-max", 1.0)):
+        p.add_argument(f"--{name}", type=float, default=default)
+    p.add_argument("--kp", type=float, default=2.0, help="track: position gain")
+    p.add_argument("--kd", type=float, default=2.0, help="track: velocity gain")
+    p.add_argument("--plot", help="write the path figure (PNG or PDF)")
+    p.add_argument("--force", action="store_true")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_simulate)
+    p = sub.add_parser("demo", help="the whole chain: verify, derive, plan, simulate, "
+                       "generate and check C")
+    p.add_argument("--out", default="flatctl-demo", help="output directory")
+    p.add_argument("--force", action="store_true", help="overwrite earlier demo files")
+    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--monte-carlo", type=int, default=200, metavar="N")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_demo)
+
+
+# ---------------------------------------------------------------- codegen
+def _numbers(text: str | None, what: str):
+    """``"2"`` -> 2.0, ``"2,3"`` -> (2.0, 3.0), None -> None."""
+    if text is None:
+        return None
+    vals = parse_floats(text, what)
+    if len(vals) > 2:
+        raise UsageError(f"{what}: one number, or two for the (x, y) axes; got {text!r}.")
+    return vals[0] if len(vals) == 1 else tuple(vals)
+
+
+def cmd_codegen(args) -> int:
+    from .codegen import codegen_report
+    if args.kind == "pose":
+        options = {"k1": args.k1, "k2": args.k2, "k3": args.k3, "v_max": args.v_max,
+                   "omega_max": args.omega_max, "rho_eps": args.rho_eps,
+                   "saturation": args.saturation}
+        if args.kp or args.kd or args.poles:
+            raise UsageError("--kp/--kd/--poles belong to 'codegen tracker'.")
+    else:
+        if args.poles and (args.kp or args.kd):
+            raise UsageError("give --kp/--kd or --poles, not both.")
+        if not args.poles and (args.kp is None or args.kd is None):
+            raise UsageError("codegen tracker needs --kp and --kd (e.g. --kp 2 --kd 2) or "
+                             "--poles \"-1,-2\" (';' between the x and y sets).")
+        poles = _pole_sets(args.poles) if args.poles else None
+        options = {"kp": _numbers(args.kp, "--kp"), "kd": _numbers(args.kd, "--kd"),
+                   "poles": poles, "v_min": args.v_min, "a_max": args.a_max,
+                   "omega_max": args.omega_max}
+    outcome = codegen_report(args.kind, args.out, name=args.name, force=args.force,
+                             check=args.check, **options)
+    _emit(outcome.to_json(), outcome.report(), args.json)
+    return outcome.exit_code
+
+
+def _register_codegen(sub) -> None:
+    p = sub.add_parser("codegen", help="generate self-contained C99 for a compiled law")
+    p.add_argument("kind", choices=("pose", "tracker"))
+    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--name", help="C name of the entry point (default pose_controller / "
+                   "tracker)")
+    for name in ("k1", "k2", "k3", "v-max", "rho-eps"):
+        p.add_argument(f"--{name}", type=float, default=None, help="pose law")
+    p.add_argument("--saturation", choices=("clip", "scale"), default=None)
+    p.add_argument("--omega-max", type=float, default=None, help="limit of omega, rad/s")
+    p.add_argument("--kp", help="tracker: position gain(s), '2' or '2,3'")
+    p.add_argument("--kd", help="tracker: velocity gain(s)")
+    p.add_argument("--poles", help="tracker: poles of (3.5), e.g. \"-1,-2\"")
+    p.add_argument("--v-min", type=float, default=None, help="tracker: floor on |v|, m/s")
+    p.add_argument("--a-max", type=float, default=None, help="tracker: limit of a, m/s^2")
+    p.add_argument("--force", action="store_true", help="overwrite existing files")
+    p.add_argument("--check", action="store_true", help="build and compare C with Python")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_codegen)
+
+
 # ---------------------------------------------------------------- parser
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
@@ -264,7 +423,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 #: Further subcommands register themselves here (name -> adds its parser).
 _EXTRA_COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
-    _register_flatness_gains, _register_plan]
+    _register_flatness_gains, _register_plan, _register_codegen, _register_simulate_demo]
 
 #: Options whose values may start with '-' (negative numbers such as "-1,-2").
 _VALUE_OPTIONS = ("--poles", "--x0", "--xf", "--goal", "--obstacle", "--bound", "--kp", "--tf",

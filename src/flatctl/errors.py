@@ -15,6 +15,7 @@ __all__ = [
     "PoleError",
     "SolveError",
     "CodegenError",
+    "SimulationError",
 ]
 
 
@@ -53,3 +54,7 @@ class SolveError(FlatctlError, RuntimeError):
 
 class CodegenError(FlatctlError, RuntimeError):
     """Code generation, building or verification of generated C failed."""
+
+
+class SimulationError(FlatctlError, RuntimeError):
+    """A rollout produced a non-finite state (the message names the first step)."""

@@ -20,16 +20,16 @@ import numpy as np
 import sympy as sp
 
 __all__ = [
-    "wrap_angle",
-    "saturate",
-    "signed_floor",
+    "NUMPY_MODULES",
     "guard_removable",
     "np_wrap_angle",
-    "NUMPY_MODULES",
+    "saturate",
+    "signed_floor",
+    "wrap_angle",
 ]
 
 
-class wrap_angle(sp.Function):  # noqa: N801  (sympy functions are lower case)
+class wrap_angle(sp.Function):  # sympy functions are lower case
     """Angle wrapped to (-pi, pi]; odd multiples of pi map to +pi.
 
     Examples
@@ -62,9 +62,21 @@ class wrap_angle(sp.Function):  # noqa: N801  (sympy functions are lower case)
 
 
 def np_wrap_angle(x):
-    """numpy twin of :class:`wrap_angle`: same formula, same tie rule."""
+    """numpy twin of :class:`wrap_angle` (and of the bridge's CasADi wrap): the ceiling
+    formula, then one correction step for the doubles where rounding lands it just
+    outside (-pi, pi] (one ulp above -pi, huge arguments). Same tie rule: -pi -> +pi.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> float(np_wrap_angle(-np.pi)), float(np_wrap_angle(np.nextafter(-np.pi, 0)))
+    (3.141592653589793, -3.1415926535897927)
+    """
     x = np.asarray(x, dtype=float)
-    return x - 2.0 * np.pi * np.ceil((x - np.pi) / (2.0 * np.pi))
+    two_pi = 2.0 * np.pi
+    y = x - two_pi * np.ceil((x - np.pi) / two_pi)
+    y = np.where(y > np.pi, y - two_pi, y)
+    return np.where(y <= -np.pi, y + two_pi, y)
 
 
 def saturate(x: sp.Expr, limit) -> sp.Expr:
@@ -94,22 +106,27 @@ def guard_removable(expr: sp.Expr) -> sp.Expr:
     cos(a)*sinc(a)
     """
 
+    memo: dict[sp.Basic, sp.Basic] = {}
+
     def visit(e):
         if not e.args:
             return e
-        e = e.func(*[visit(a) for a in e.args]) if not isinstance(e, sp.Piecewise) else \
-            sp.Piecewise(*[(visit(a), visit(c)) for a, c in e.args])
-        if isinstance(e, sp.Mul):
-            factors = list(e.args)
-            for i, fac in enumerate(factors):
-                if isinstance(fac, sp.sin):
-                    arg = fac.args[0]
-                    inv = arg ** -1
-                    if inv in factors:
-                        factors.remove(inv)
-                        factors.remove(fac)
-                        return sp.Mul(*factors, sp.sinc(arg))
-        return e
+        if e in memo:  # shared subtrees are rewritten once
+            return memo[e]
+        if isinstance(e, sp.Piecewise):
+            out = sp.Piecewise(*[(visit(a), visit(c)) for a, c in e.args])
+        else:
+            out = e.func(*[visit(a) for a in e.args])
+        if isinstance(out, sp.Mul):
+            factors = list(out.args)
+            for fac in factors:
+                if isinstance(fac, sp.sin) and fac.args[0] ** -1 in factors:
+                    factors.remove(fac.args[0] ** -1)
+                    factors.remove(fac)
+                    out = sp.Mul(*factors, sp.sinc(fac.args[0]))
+                    break
+        memo[e] = out
+        return out
 
     return visit(sp.sympify(expr))
 

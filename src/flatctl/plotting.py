@@ -24,6 +24,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle
 
+from .laws import POSE_RHO_EPS
 from .trajectory import Trajectory
 from .transcription import planar_structure
 
@@ -292,9 +293,24 @@ def plot_inputs(result, *, bounds: Mapping | None = None, applied: bool = True,
     return _finish(fig, path, overwrite)
 
 
-def plot_lyapunov(results, *, labels: Sequence[str] | None = None, path=None,
-                  overwrite: bool = False) -> Figure:
-    """V(t) (3.10) of pose runs on a log scale."""
+def _final_approach_index(res, rho_eps: float) -> int | None:
+    """First step inside the final-approach ball |p - p_g| < rho_eps, if any."""
+    if res.goal is None or not {"x", "y"} <= set(res.state_names):
+        return None
+    ix, iy = res.state_names.index("x"), res.state_names.index("y")
+    dist = np.hypot(res.states[:, ix] - res.goal[0], res.states[:, iy] - res.goal[1])
+    inside = np.flatnonzero(dist < rho_eps)
+    return int(inside[0]) if inside.size else None
+
+
+def plot_lyapunov(results, *, labels: Sequence[str] | None = None,
+                  rho_eps: float = POSE_RHO_EPS, path=None, overwrite: bool = False) -> Figure:
+    """V(t) (3.10) of pose runs on a log scale, up to the final approach.
+
+    Inside the final-approach ball (|p - p_g| < ``rho_eps``) the pose law only turns the
+    robot in place; there the polar angles alpha, delta of (3.8) are no longer small and
+    V says nothing about convergence, so each curve stops at the entry, marked by a dot.
+    """
     results = [r for r in _as_list(results)]
     missing = [i for i, r in enumerate(results) if r.V is None]
     if missing:
@@ -303,8 +319,15 @@ def plot_lyapunov(results, *, labels: Sequence[str] | None = None, path=None,
     fig, ax = _figure()
     ax = ax[0, 0]
     for res, label in zip(results, _labels(results, labels)):
-        ax.semilogy(res.times, np.maximum(res.V, 1e-300), lw=1.3, label=label or "V")
-    ax.set(xlabel="t [s]", ylabel="V (3.10)", title="Lyapunov function along the runs")
+        stop = _final_approach_index(res, rho_eps)
+        end = res.steps + 1 if stop is None else stop + 1
+        (line,) = ax.semilogy(res.times[:end], np.maximum(res.V[:end], 1e-300), lw=1.3,
+                              label=label or "V")
+        if stop is not None:
+            ax.semilogy(res.times[stop], max(res.V[stop], 1e-300), "o",
+                        color=line.get_color(), ms=5)
+    ax.set(xlabel="t [s]", ylabel="V (3.10)",
+           title=f"Lyapunov function (dot: final approach, |p - p_g| < {rho_eps:g} m)")
     ax.grid(True, which="both", alpha=0.5)
     _dedupe_legend(ax)
     return _finish(fig, path, overwrite)

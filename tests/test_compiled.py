@@ -1,0 +1,366 @@
+"""Compiled controllers: the Python API, agreement with the symbolic law, closed loops,
+errors that name the entry, the compiled-controller protocol and the disk cache."""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+
+import casadi as ca
+import numpy as np
+import pytest
+import sympy as sp
+
+import flatctl.compiled as fcomp
+from flatctl import cbuild, law_functions, laws
+from flatctl.bridge import np_wrap_angle_strict as wrap
+from flatctl.controllers import FlatTracker, PoseController
+from flatctl.errors import CodegenError, ModelError, PoleError
+from flatctl.functions import saturate, signed_floor, wrap_angle
+from flatctl.laws import FeedbackLaw
+
+#: Compiled law vs the same law through sympy.lambdify/numpy: different operation order,
+#: same libm-quality functions; observed ~1e-15.
+AGREE = {"rtol": 1e-12, "atol": 1e-12}
+#: Closed loop: the pose controller stops turning inside rho_eps = 1e-4 m; heading to 1e-6.
+RHO_DONE, HEADING_DONE = 1.5e-4, 1e-6
+HAS_CC = cbuild.find_compiler() is not None
+
+
+@pytest.fixture(scope="module", autouse=True)
+def cache_in_tmp(tmp_path_factory):
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("FLATCTL_CACHE_DIR", str(tmp_path_factory.mktemp("cache")))
+        yield
+
+
+@pytest.fixture(scope="module")
+def pose():
+    return PoseController(k1=0.4, k2=0.8, k3=0.8, v_max=0.5, omega_max=1.0, goal=(0.0, 0.0, 0.0))
+
+
+@pytest.fixture(scope="module")
+def trk():
+    return FlatTracker(kp=(2.0, 2.0), kd=(2.0, 2.0), v_min=1e-4)
+
+
+def pose_rows(n, seed=0):
+    rng = np.random.default_rng(seed)
+    X = np.column_stack([rng.uniform(-4, 4, n), rng.uniform(-4, 4, n),
+                         rng.uniform(-7, 7, n)])
+    G = np.column_stack([rng.uniform(-2, 2, n), rng.uniform(-2, 2, n),
+                         rng.uniform(-3.2, 3.2, n)])
+    return X, G
+
+
+def tracker_rows(n, seed=0):
+    rng = np.random.default_rng(seed)
+    return rng.uniform(-3, 3, (n, 4)), rng.uniform(-2, 2, (n, 6))
+
+
+# ---------------------------------------------------------------- the API of the issue
+def test_the_calls_of_the_issue(pose, trk):
+    u = pose(np.array([-1.0, -1.0, 0.0]))
+    assert u.shape == (2,) and u.dtype == float
+    states, _ = pose_rows(7)
+    assert pose.batch(states).shape == (7, 2)
+    a_w = trk(np.array([0.0, 0.0, 1.0, 0.0]), np.array([0.0, 0.0, 1.0, 0.0, 0.0, 0.0]))
+    np.testing.assert_array_equal(a_w, [0.0, 0.0])
+    X, R = tracker_rows(5)
+    assert trk.batch(X, R).shape == (5, 2)
+    assert FlatTracker.from_poles([-1, -2]).params["kp_x"] == 2.0
+
+
+def test_pose_matches_the_symbolic_law_single_and_batch(pose):
+    X, G = pose_rows(2000)
+    ref = fcomp.reference_function(pose.law, pose.params)(X, G)
+    np.testing.assert_allclose(pose.batch(X, G), ref, **AGREE)
+    single = np.array([pose(x, goal=g) for x, g in zip(X[:300], G[:300])])
+    np.testing.assert_allclose(single, ref[:300], **AGREE)
+    at_origin = fcomp.reference_function(pose.law, pose.params)(X, np.zeros((2000, 3)))
+    np.testing.assert_allclose(pose.batch(X), at_origin, **AGREE)
+    np.testing.assert_allclose(pose.batch(X, np.zeros(3)), at_origin, **AGREE)
+
+
+def test_the_vm_backend_gives_the_same_numbers(pose):
+    vm = PoseController(**pose.params, backend="vm")
+    assert vm.backend == "vm"
+    X, G = pose_rows(500, seed=3)
+    np.testing.assert_allclose(vm.batch(X, G), pose.batch(X, G), rtol=0, atol=1e-15)
+    np.testing.assert_allclose(vm(X[0], goal=G[0]), pose(X[0], goal=G[0]), rtol=0, atol=1e-15)
+
+
+def test_a_goal_per_call_does_not_stick(pose):
+    x = np.array([1.0, 2.0, 0.3])
+    before = pose(x)
+    other = pose(x, goal=(1.0, 2.0, 1.0))
+    np.testing.assert_allclose(other, [0.0, pose.params["k2"] * 0.7], rtol=1e-12)
+    np.testing.assert_array_equal(pose(x), before)
+    assert pose.goal == (0.0, 0.0, 0.0)
+
+
+@pytest.mark.parametrize("saturation", ["clip", "scale"])
+def test_saturation_limits_and_curvature(saturation):
+    c = PoseController(k1=2.0, k2=3.0, k3=1.0, v_max=0.5, omega_max=0.7, saturation=saturation)
+    free = PoseController(k1=2.0, k2=3.0, k3=1.0, v_max=1e9, omega_max=1e9)
+    X, _ = pose_rows(3000, seed=5)
+    U, F = c.batch(X), free.batch(X)
+    assert np.all(np.abs(U[:, 0]) <= 0.5) and np.all(np.abs(U[:, 1]) <= 0.7 + 1e-15)
+    if saturation == "scale":
+        s = np.maximum(1, np.maximum(np.abs(F[:, 0]) / 0.5, np.abs(F[:, 1]) / 0.7))
+        np.testing.assert_allclose(U, F / s[:, None], rtol=1e-12, atol=1e-15)
+    else:
+        np.testing.assert_allclose(U, np.clip(F, [-0.5, -0.7], [0.5, 0.7]), rtol=1e-12)
+
+
+# ---------------------------------------------------------------- closed loop
+def rk4_pose(c, x0, goal, t_end=70.0, dt=0.02):
+    def f(x):
+        v, w = c(x, goal=goal)
+        return np.array([v * math.cos(x[2]), v * math.sin(x[2]), w])
+    x = np.array(x0, float)
+    for _ in range(int(t_end / dt)):
+        k1 = f(x)
+        k2 = f(x + dt / 2 * k1)
+        k3 = f(x + dt / 2 * k2)
+        k4 = f(x + dt * k3)
+        x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return x
+
+
+@pytest.mark.parametrize("saturation", ["clip", "scale"])
+@pytest.mark.parametrize("x0, goal", [
+    ((-1.0, -1.0, 0.0), (0.0, 0.0, 0.0)),
+    ((0.0, 0.0, 2.0), (0.0, 0.0, 0.0)),            # at the goal position, wrong heading
+    ((1.0, 2.0, 1.0), (1.0, 2.0, 1.0 + math.pi)),  # at the goal position, heading off by pi
+    ((3.0, -2.0, 1.0), (0.5, 0.5, math.pi / 2)),
+    ((2.0, 0.0, 0.0), (0.0, 0.0, 0.0)),            # alpha = pi: facing away
+    ((0.0, 1.0, math.pi / 2), (0.0, 0.0, 0.0)),    # beside the goal, parallel to it
+])
+def test_pose_reaches_the_goal_pose_heading_included(saturation, x0, goal):
+    c = PoseController(saturation=saturation)
+    x = rk4_pose(c, x0, np.array(goal))
+    assert math.hypot(x[0] - goal[0], x[1] - goal[1]) < RHO_DONE
+    assert abs(wrap(x[2] - goal[2])) < HEADING_DONE
+
+
+def test_kinematic_tracker_follows_a_circle():
+    trk = FlatTracker.from_poles([-2, -2])
+    dt, radius, rate = 0.01, 2.0, 0.5
+
+    def ref(t):
+        c, s = math.cos(rate * t), math.sin(rate * t)
+        return np.array([radius * c, radius * s, -radius * rate * s, radius * rate * c,
+                         -radius * rate**2 * c, -radius * rate**2 * s])
+
+    x = np.array([2.3, -0.2, math.pi / 2 + 0.2])
+    for k in range(1500):
+        v, w = trk.step(x, ref(k * dt), dt)
+        x = x + dt * np.array([v * math.cos(x[2]), v * math.sin(x[2]), w])
+    r = ref(1500 * dt)
+    assert math.hypot(x[0] - r[0], x[1] - r[1]) < 1e-2
+    assert trk.v == pytest.approx(radius * rate, rel=1e-2)
+
+
+# ---------------------------------------------------------------- the tracker
+def test_tracker_matches_the_symbolic_law(trk):
+    X, R = tracker_rows(2000)
+    X[:40, 2] = [0.0, -0.0, 1e-9, -1e-9, 1e-4, -1e-4, -0.3] * 5 + [0.0] * 5
+    ref = fcomp.reference_function(trk.law, trk.params)(X, R)
+    np.testing.assert_allclose(trk.batch(X, R), ref, **AGREE)
+    np.testing.assert_allclose([trk(x, r) for x, r in zip(X[:200], R[:200])], ref[:200], **AGREE)
+
+
+def test_step_carries_v_and_starts_at_the_reference_speed():
+    trk = FlatTracker(kp=2.0, kd=2.0, v_min=1e-4)
+    kin = fcomp.reference_function(trk.kinematic.law, trk.params)
+    x, ref, dt = np.array([0.1, -0.2, 0.3]), np.array([0.0, 0.0, 3.0, 4.0, 0.5, -0.5]), 0.05
+    assert trk.v is None
+    u = trk.step(x, ref, dt)
+    want_u, want_v = kin(x[None], ref[None], np.array([[5.0]]), np.array([dt]))
+    np.testing.assert_allclose(u, want_u[0], **AGREE)
+    assert trk.v == pytest.approx(want_v[0, 0], rel=1e-12) and u[0] == trk.v
+    u2 = trk.step(x, ref, dt)                          # now from the carried v
+    want_u2, _ = kin(x[None], ref[None], want_v, np.array([dt]))
+    np.testing.assert_allclose(u2, want_u2[0], **AGREE)
+    trk.reset(-0.3)
+    assert trk.v == -0.3
+    trk.reset()
+    assert trk.v is None
+    back = FlatTracker(kp=2.0, kd=2.0, direction=-1)
+    back.step(x, ref, dt)
+    _, v_back = kin(x[None], ref[None], np.array([[-5.0]]), np.array([dt]))
+    assert back.v == pytest.approx(v_back[0, 0], rel=1e-12)
+
+
+def test_step_errors_leave_the_memory_alone(trk):
+    trk.reset(0.7)
+    x, ref = np.zeros(3), np.array([0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
+    for dt in (0.0, -0.01, math.nan, math.inf, "0.1"):
+        with pytest.raises(ValueError, match="dt must be a finite number > 0"):
+            trk.step(x, ref, dt)
+    with pytest.raises(ValueError, match=r"ref\[3\] \(yd_d\) is nan"):
+        trk.step(x, np.array([0.0, 0.0, 1.0, math.nan, 0.0, 0.0]), 0.1)
+    assert trk.v == 0.7
+    trk.reset()
+
+
+def test_from_poles_per_axis_and_errors():
+    t = FlatTracker.from_poles([[-1, -2], [-3, -3]], v_min=1e-3)
+    assert (t.params["kp_x"], t.params["kd_x"], t.params["kp_y"], t.params["kd_y"]) == \
+        (2.0, 3.0, 9.0, 6.0)
+    assert t.params["v_min"] == 1e-3
+    t = FlatTracker.from_poles([-1 + 1j, -1 - 1j])
+    assert t.params["kp_y"] == 2.0 and t.params["kd_y"] == 2.0
+    with pytest.raises(PoleError):
+        FlatTracker.from_poles([1, -2])
+    with pytest.raises(PoleError):
+        FlatTracker.from_poles([-1, -2, -3])
+
+
+def test_tracker_saturation_options():
+    t = FlatTracker(kp=4.0, kd=4.0, a_max=0.5, omega_max=0.8)
+    assert t.law.parameter_names[-2:] == ("a_max", "omega_max")
+    X, R = tracker_rows(500, seed=9)
+    U = t.batch(X, R)
+    assert np.all(np.abs(U[:, 0]) <= 0.5) and np.all(np.abs(U[:, 1]) <= 0.8)
+
+
+# ---------------------------------------------------------------- errors
+@pytest.mark.parametrize("i, name", [(0, "x"), (1, "y"), (2, "theta")])
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
+def test_non_finite_state_is_named(pose, i, name, bad):
+    x = np.array([0.5, -0.5, 0.1])
+    x[i] = bad
+    with pytest.raises(ValueError, match=rf"state\[{i}\] \({name}\) is {bad}"):
+        pose(x)
+
+
+def test_non_finite_goal_reference_and_batches_are_named(pose, trk):
+    with pytest.raises(ValueError, match=r"goal\[1\] \(y_g\) is inf"):
+        pose(np.zeros(3), goal=np.array([0.0, math.inf, 0.0]))
+    X, G = pose_rows(50)
+    X[17, 2] = math.nan
+    with pytest.raises(ValueError, match=r"states\[17, 2\] \(theta\) is nan"):
+        pose.batch(X)
+    X[17, 2] = 0.0
+    G[30, 0] = -math.inf
+    with pytest.raises(ValueError, match=r"goals\[30, 0\] \(x_g\) is -inf"):
+        pose.batch(X, G)
+    with pytest.raises(ValueError, match=r"goals\[2\] \(theta_g\) is nan"):
+        pose.batch(X, np.array([0.0, 0.0, math.nan]))
+    with pytest.raises(ValueError, match=r"ref\[5\] \(ydd_d\) is nan"):
+        trk(np.zeros(4), np.array([0, 0, 0, 0, 0, math.nan]))
+    vm = PoseController(backend="vm")
+    with pytest.raises(ValueError, match=r"states\[3, 1\] \(y\) is nan"):
+        vm.batch(np.array([[0, 0, 0]] * 3 + [[0, math.nan, 0]], float))
+
+
+@pytest.mark.parametrize("call, words", [
+    (lambda p, t: p(np.zeros(2)), r"state must have shape \(3,\).*got shape \(2,\)"),
+    (lambda p, t: p(np.zeros((1, 3))), r"got shape \(1, 3\)"),
+    (lambda p, t: p([0.0, 1.0]), r"state must have shape \(3,\)"),
+    (lambda p, t: p(np.zeros(3), goal=np.zeros(4)), r"goal must have shape \(3,\)"),
+    (lambda p, t: p.batch(np.zeros(3)), r"states must have shape \(N, 3\).*got shape \(3,\)"),
+    (lambda p, t: p.batch(np.zeros((4, 3)), np.zeros((5, 3))),
+     r"goals must have shape \(4, 3\).*got shape \(5, 3\)"),
+    (lambda p, t: t(np.zeros(3), np.zeros(6)), r"state must have shape \(4,\)"),
+    (lambda p, t: t.batch(np.zeros((2, 4)), np.zeros((2, 5))), r"refs must have shape"),
+    (lambda p, t: t.step(np.zeros(4), np.zeros(6), 0.1), r"state must have shape \(3,\)"),
+])
+def test_wrong_shapes_name_expected_and_received(pose, trk, call, words):
+    with pytest.raises(ValueError, match=words):
+        call(pose, trk)
+
+
+def test_lists_are_accepted_and_empty_batches_work(pose):
+    np.testing.assert_array_equal(pose([1.0, 2.0, 3.0]), pose(np.array([1.0, 2.0, 3.0])))
+    assert pose.batch(np.zeros((0, 3))).shape == (0, 2)
+
+
+@pytest.mark.parametrize("kw, words", [
+    ({"k1": 0.0}, "'k1'.*> 0"), ({"v_max": math.nan}, "'v_max'"), ({"k2": "fast"}, "number"),
+    ({"saturation": "soft"}, "saturation"), ({"backend": "gpu"}, "backend"),
+])
+def test_bad_pose_parameters(kw, words):
+    with pytest.raises(ModelError, match=words):
+        PoseController(**kw)
+
+
+@pytest.mark.parametrize("kw", [{"kp": 0.0, "kd": 1.0}, {"kp": (1, 2, 3), "kd": 1.0},
+                                {"kp": 1.0, "kd": -1.0}, {"kp": 1.0, "kd": 1.0, "v_min": 0},
+                                {"kp": 1.0, "kd": 1.0, "direction": 2}])
+def test_bad_tracker_parameters(kw):
+    with pytest.raises(ModelError):
+        FlatTracker(**kw)
+
+
+# ---------------------------------------------------------------- protocol
+def test_the_compiled_controller_protocol(pose, trk):
+    assert pose.law.name == "pose" and isinstance(pose.law, FeedbackLaw)
+    assert dict(pose.params) == {"k1": 0.4, "k2": 0.8, "k3": 0.8, "v_max": 0.5,
+                                 "omega_max": 1.0, "rho_eps": laws.POSE_RHO_EPS}
+    with pytest.raises(TypeError):
+        pose.params["k1"] = 1.0
+    f = pose.function
+    assert isinstance(f, ca.Function) and f.is_a("SXFunction")
+    assert (f.name_in(), f.name_out(), f.size1_in(0), f.size1_in(1)) == (["x", "r"], ["u"], 3, 3)
+    x, g = np.array([1.0, -2.0, 0.4]), np.array([0.5, 0.5, 1.0])
+    np.testing.assert_allclose(np.asarray(f(x, g)).ravel(), pose(x, goal=g), rtol=0,
+                               atol=1e-15)
+    k = trk.kinematic.function
+    assert (k.name_in(), k.name_out()) == (["x", "r", "m", "dt"], ["u", "m_next"])
+    u, m = k([0.0, 0.0, 0.0], [0, 0, 1.0, 0, 0, 0], 1.0, 0.1)
+    assert float(u[0]) == float(m) == 1.0
+    assert trk.function.size1_in(0) == 4 and trk.kinematic.law.memory[0].name == "v"
+    xs = ca.SX.sym("x", 3)
+    assert ca.Function("embedded", [xs], [f(xs, g)]).n_instructions() > 0
+
+
+def test_a_law_built_by_hand_compiles():
+    x, r, k, c = sp.symbols("x r k c", real=True)
+    law = FeedbackLaw("hand", (x,), (r,), (k, c),
+                      ("u", "w"), (saturate(-k * wrap_angle(x - r), 1), signed_floor(x, c)))
+    comp = fcomp.compile_law(law, {"k": 2.0, "c": 0.1}, reference=[0.0])
+    np.testing.assert_allclose(comp(np.array([0.2])), [-0.4, 0.2])
+    np.testing.assert_allclose(comp(np.array([-0.0])), [0.0, 0.1])
+    np.testing.assert_allclose(comp.batch(np.array([[4.0], [-0.05]])),
+                               [[1.0, 4.0], [0.1, -0.1]])
+    with pytest.raises(ModelError, match="missing"):
+        fcomp.compile_law(law, {"k": 2.0})
+    with pytest.raises(TypeError, match="static"):
+        comp.step(np.zeros(1), np.zeros(1), 0.1)
+
+
+def test_backend_c_without_compiler_is_a_clear_error(monkeypatch):
+    x, k = sp.symbols("x k", real=True)
+    law = FeedbackLaw("no_cc_law", (x,), (), (k,), ("u",), (-k * x,))
+    monkeypatch.setattr(cbuild, "find_compiler", lambda: None)
+    with pytest.raises(CodegenError, match="No C compiler"):
+        fcomp.compile_law(law, {"k": 1.0}, backend="c")
+    auto = fcomp.compile_law(law, {"k": 1.0})
+    assert auto.backend == "vm" and auto(np.array([2.0]), np.zeros(0))[0] == -2.0
+
+
+@pytest.mark.skipif(not HAS_CC, reason="no C compiler ($CC, cc, gcc): the C backend is off")
+def test_the_native_library_is_cached_on_disk():
+    folder = cbuild.cache_dir() / "compiled"
+    assert str(folder).startswith(os.environ["FLATCTL_CACHE_DIR"])
+    law_functions.native.cache_clear()                    # forget the libraries loaded in memory
+    pose = PoseController(saturation="scale")
+    libs = sorted(folder.glob("flatctl_pose_*"))
+    assert pose.backend == "c" and libs
+    stamps = [p.stat().st_mtime_ns for p in libs]
+    law_functions.native.cache_clear()
+    PoseController(k1=1.0, saturation="scale")    # other gains: the same library, from disk
+    assert sorted(folder.glob("flatctl_pose_*")) == libs
+    assert [p.stat().st_mtime_ns for p in libs] == stamps
+
+
+def test_single_calls_do_nothing_symbolic(pose):
+    x = np.array([-1.0, -1.0, 0.0])
+    start = time.perf_counter()
+    for _ in range(2000):
+        pose(x)
+    assert (time.perf_counter() - start) / 2000 < 20e-6   # loose: the benchmark holds 1 us
