@@ -8,7 +8,7 @@ import sympy as sp
 
 matplotlib.use("Agg")
 
-import flatctl as fc  # noqa: E402
+import flatctl as fc
 
 
 @pytest.fixture(scope="session")

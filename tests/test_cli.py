@@ -96,7 +96,7 @@ V = "(x**2 + y**2)/2"
     (["verify", "unicycle"], "no [lyapunov] section"),
 ])
 def test_bad_input_exit_2(capsys, argv, fragment):
-    status, out, err = run(capsys, *argv)
+    status, _out, err = run(capsys, *argv)
     assert status == 2 and fragment in err and "Traceback" not in err
 
 

@@ -31,13 +31,6 @@ LIBM = {"sin", "cos", "sincos", "tan", "atan2", "atan", "asin", "acos", "sqrt", 
         "copysign"}
 
 
-@pytest.fixture(scope="module", autouse=True)
-def cache_in_tmp(tmp_path_factory):
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("FLATCTL_CACHE_DIR", str(tmp_path_factory.mktemp("cache")))
-        yield
-
-
 @pytest.fixture(scope="module")
 def generated(tmp_path_factory):
     """Both controllers written once: (directory, {name: controller})."""

@@ -28,13 +28,6 @@ RHO_DONE, HEADING_DONE = 1.5e-4, 1e-6
 HAS_CC = cbuild.find_compiler() is not None
 
 
-@pytest.fixture(scope="module", autouse=True)
-def cache_in_tmp(tmp_path_factory):
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("FLATCTL_CACHE_DIR", str(tmp_path_factory.mktemp("cache")))
-        yield
-
-
 @pytest.fixture(scope="module")
 def pose():
     return PoseController(k1=0.4, k2=0.8, k3=0.8, v_max=0.5, omega_max=1.0, goal=(0.0, 0.0, 0.0))

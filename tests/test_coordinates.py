@@ -10,7 +10,7 @@ from flatctl import ModelError
 
 def test_polar_dynamics_equal_3_9():
     polar = fc.polar_coordinates(fc.unicycle())
-    rho, alpha, delta, v, w = (polar[n] for n in ("rho", "alpha", "delta", "v", "omega"))
+    rho, alpha, _delta, v, w = (polar[n] for n in ("rho", "alpha", "delta", "v", "omega"))
     book = sp.Matrix([-v * sp.cos(alpha), v * sp.sin(alpha) / rho - w, v * sp.sin(alpha) / rho])
     assert sp.simplify(polar.f - book) == sp.zeros(3, 1)
     assert polar.state_names == ("rho", "alpha", "delta")
@@ -39,7 +39,7 @@ def test_polar_dynamics_numeric_cross_check():
 
 def test_goal_frame_is_the_same_problem():
     g = fc.goal_frame()
-    x, y, th, v, w = (g[n] for n in ("x", "y", "theta", "v", "omega"))
+    _x, _y, th, v, w = (g[n] for n in ("x", "y", "theta", "v", "omega"))
     assert sp.simplify(g.f - sp.Matrix([v * sp.cos(th), v * sp.sin(th), w])) == sp.zeros(3, 1)
     assert set(g.parameter_names) == {"x_g", "y_g", "theta_g"}
     # polar coordinates of the goal-frame system still give (3.9)

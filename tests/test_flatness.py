@@ -206,7 +206,7 @@ def test_damped_chain_drift_exact(chain):
     res = flatness(chain, ["x1"])
     assert res.orders == (3,) and res.derivatives == ((x1, x2, x3),)
     assert zero(res.drift[0] - (-sp.sin(x1) - c * x3))
-    assert res.J == sp.ImmutableMatrix([[x1**2 + 1]])
+    assert sp.ImmutableMatrix([[x1**2 + 1]]) == res.J
     assert res.singular_set == sp.false  # 1 + x1^2 > 0 on the reals
     z, zd, zdd, zddd = res.parametrization.flat_symbols[0]
     assert res.parametrization.states == {x1: z, x2: zd, x3: zdd}

@@ -93,7 +93,7 @@ def _rk4_closed_loop(control, x0, goal, tf=60.0, dt=0.01):
 
     def f(s, u):
         return np.array([u[0] * np.cos(s[2]), u[0] * np.sin(s[2]), u[1]])
-    for _ in range(int(round(tf / dt))):
+    for _ in range(round(tf / dt)):
         u = control(s, goal)
         k1 = f(s, u)
         k2 = f(s + dt / 2 * k1, u)

@@ -97,7 +97,7 @@ def test_not_positive_definite_example():
     m = load_model(EXAMPLES / "not_positive_definite.toml")
     s = m.system
     x, y = s.states
-    assert m.V == x**2 / 2
+    assert x**2 / 2 == m.V
     closed = s.closed_loop(m.law)
     A = closed.jacobian(s.states)
     assert closed.subs({x: 0, y: 0}) == sp.zeros(2, 1)
@@ -513,7 +513,7 @@ def test_load_model_errors_name_the_path(tmp_path):
         load_model(latin1)
     with pytest.raises(ModelError, match="Cannot read"):
         load_model(tmp_path)
-    with pytest.raises(ModelError, match="str or pathlib.Path"):
+    with pytest.raises(ModelError, match=r"str or pathlib\.Path"):
         load_model(3)
     bad = tmp_path / "bad.toml"
     bad.write_text(variant('x = "y"', 'x = "y ^ 2"'), encoding="utf-8")

@@ -158,7 +158,7 @@ def test_obstacle_clearance_on_dense_resampling():
 
 def test_start_inside_obstacle_is_rejected():
     pl = Planner(fc.unicycle(), bounds=BOUNDS, N=10, obstacles=[(0.0, 0.1, 0.5)])
-    with pytest.raises(ValueError, match="start .* inside the obstacle"):
+    with pytest.raises(ValueError, match=r"start .* inside the obstacle"):
         pl.solve(X0, XF)
 
 

@@ -37,6 +37,6 @@ def test_zero_conditions():
 
 def test_quadratic_form():
     Q = quadratic_form(-a**2 + a * b - 2 * b**2, [a, b])
-    assert Q == sp.Matrix([[-1, sp.Rational(1, 2)], [sp.Rational(1, 2), -2]])
+    assert sp.Matrix([[-1, sp.Rational(1, 2)], [sp.Rational(1, 2), -2]]) == Q
     assert quadratic_form(a**3, [a, b]) is None
     assert quadratic_form(sp.cos(a) * b**2, [a, b]) is None

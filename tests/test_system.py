@@ -9,7 +9,7 @@ from flatctl import ModelError, System
 
 def test_unicycle_is_3_7():
     sys = fc.unicycle()
-    x, y, th, v, w = (sys[n] for n in ("x", "y", "theta", "v", "omega"))
+    _x, _y, th, v, w = (sys[n] for n in ("x", "y", "theta", "v", "omega"))
     assert sys.state_names == ("x", "y", "theta") and sys.input_names == ("v", "omega")
     expected = sp.Matrix([v * sp.cos(th), v * sp.sin(th), w])
     assert sp.simplify(sys.f - expected) == sp.zeros(3, 1)
@@ -18,7 +18,7 @@ def test_unicycle_is_3_7():
 
 def test_extended_unicycle_is_3_6():
     sys = fc.extended_unicycle()
-    x, y, v, th, a, w = (sys[n] for n in ("x", "y", "v", "theta", "a", "omega"))
+    _x, _y, v, th, a, w = (sys[n] for n in ("x", "y", "v", "theta", "a", "omega"))
     assert sys.state_names == ("x", "y", "v", "theta") and sys.input_names == ("a", "omega")
     assert sp.simplify(sys.f - sp.Matrix([v * sp.cos(th), v * sp.sin(th), a, w])) == \
         sp.zeros(4, 1)

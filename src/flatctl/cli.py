@@ -147,7 +147,7 @@ def cmd_flatness(args) -> int:
 
 def _pole_sets(text: str):
     from .gains import parse_poles
-    parts = [p for p in text.split(";")]
+    parts = list(text.split(";"))
     return [parse_poles(p) for p in parts] if len(parts) > 1 else parse_poles(text)
 
 

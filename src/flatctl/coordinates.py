@@ -145,6 +145,20 @@ def change_coordinates(
                   notes=tuple(sys.notes) + tuple(notes))
 
 
+_POSE_STATES = ("x", "y", "theta")
+
+
+def _pose_system(sys: System | None, what: str) -> System:
+    """``sys`` (default: the unicycle), checked to have the states x, y, theta."""
+    if sys is None:
+        from .models import unicycle
+        sys = unicycle()
+    if not set(_POSE_STATES) <= set(sys.state_names):
+        raise ModelError(f"{what} needs states {list(_POSE_STATES)}; {sys.name!r} has "
+                         f"{list(sys.state_names)}.")
+    return sys
+
+
 def polar_coordinates(sys: System | None = None) -> System:
     """The unicycle (3.7) in the polar coordinates (3.8); gives (3.9).
 
@@ -159,14 +173,8 @@ def polar_coordinates(sys: System | None = None) -> System:
     >>> polar_coordinates().f.T
     Matrix([[-v*cos(alpha), -omega + v*sin(alpha)/rho, v*sin(alpha)/rho]])
     """
-    if sys is None:
-        from .models import unicycle
-        sys = unicycle()
-    need = ("x", "y", "theta")
-    if not set(need) <= set(sys.state_names):
-        raise ModelError(f"polar_coordinates needs states {list(need)}; {sys.name!r} has "
-                         f"{list(sys.state_names)}.")
-    x, y, th = (sys[n] for n in need)
+    sys = _pose_system(sys, "polar_coordinates")
+    x, y, th = (sys[n] for n in _POSE_STATES)
     rho, alpha, delta = sp.Symbol("rho", nonnegative=True), *sp.symbols("alpha delta",
                                                                           real=True)
     phi = {"rho": sp.sqrt(x**2 + y**2), "alpha": sp.atan2(y, x) - th + sp.pi,
@@ -194,13 +202,8 @@ def goal_frame(sys: System | None = None) -> System:
     and :func:`polar_coordinates` applies unchanged. For the unicycle the dynamics come
     out identical to (3.7) — the problem is invariant under this change of frame.
     """
-    if sys is None:
-        from .models import unicycle
-        sys = unicycle()
-    need = ("x", "y", "theta")
-    if not set(need) <= set(sys.state_names):
-        raise ModelError(f"goal_frame needs states {list(need)}; {sys.name!r} has "
-                         f"{list(sys.state_names)}.")
+    sys = _pose_system(sys, "goal_frame")
+    need = _POSE_STATES
     rename = {n: f"{n}_w" for n in sys.state_names}
     world = System.create(f"{sys.name}-world", [rename[n] for n in sys.state_names],
                           sys.inputs, [e.xreplace({sys[n]: sp.Symbol(rename[n], real=True)
@@ -216,5 +219,5 @@ def goal_frame(sys: System | None = None) -> System:
     others = [n for n in sys.state_names if n not in need]
     forward.update({n: world[rename[n]] for n in others})
     inverse.update({rename[n]: sp.Symbol(n, real=True) for n in others})
-    order = [n for n in sys.state_names]
+    order = list(sys.state_names)
     return change_coordinates(world, order, forward, inverse, name=f"{sys.name}-goal-frame")

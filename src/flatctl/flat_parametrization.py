@@ -79,7 +79,7 @@ def vanishing_factors(expr: sp.Expr) -> tuple[sp.Expr, ...]:
     num, _ = sp.fraction(sp.factor(sp.together(expr)))
     out: list[sp.Expr] = []
     for fac in sp.Mul.make_args(num):
-        while fac.is_Pow and fac.exp.is_positive or isinstance(fac, sp.Abs):
+        while (fac.is_Pow and fac.exp.is_positive) or isinstance(fac, sp.Abs):
             fac = fac.args[0]
         if fac.is_number or fac.is_nonzero:
             continue

@@ -67,7 +67,7 @@ def _derivative_chain(sys: System, h: sp.Expr) -> tuple[tuple[sp.Expr, ...], sp.
         d = sp.simplify(sys.time_derivative(chain[-1]))
         if any(sp.simplify(sp.diff(d, u)) != 0 for u in d.free_symbols & set(sys.inputs)):
             return tuple(chain), d
-        chain.append(d.xreplace({u: 0 for u in sys.inputs}))
+        chain.append(d.xreplace(dict.fromkeys(sys.inputs, 0)))
     raise NotFlatError(f"Output {h} of {sys.name!r}: no input appears in its first "
                        f"{sys.nstates} time derivatives (n = {sys.nstates} states), so it has "
                        "no relative degree and cannot be a flat output. Fix: choose an output "
@@ -82,7 +82,7 @@ def _affine_split(sys: System, h: sp.Expr, top: sp.Expr) -> tuple[sp.Expr, list[
         raise NotFlatError(f"Output {h} of {sys.name!r}: its derivative {top} is not affine in "
                            f"the inputs {bad}, so z^(r) = b + J u does not hold. Fix: extend "
                            "those inputs (flatctl.extend) so they enter affinely.")
-    return sp.simplify(top.xreplace({u: 0 for u in sys.inputs})), row
+    return sp.simplify(top.xreplace(dict.fromkeys(sys.inputs, 0))), row
 
 
 def _structure(sys: System, hs: Sequence[sp.Expr]):

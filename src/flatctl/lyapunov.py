@@ -23,7 +23,7 @@ import sympy as sp
 from .errors import ModelError
 from .functions import guard_removable
 from .search import Counterexample, exact_value, point_in_zero_set, search_positive
-from .signs import Sign, SignedTerm, quadratic_form, sign_of_term, term_zero_conditions
+from .signs import SignedTerm, quadratic_form, sign_of_term, term_zero_conditions
 from .system import System
 
 __all__ = ["Verdict", "Counterexample", "LaSalle", "LyapunovResult", "verify_lyapunov"]
@@ -80,9 +80,10 @@ class LyapunovResult:
     equilibrium: Mapping[sp.Symbol, sp.Expr] = field(default_factory=dict)
 
     def __post_init__(self):
-        if self.verdict in (Verdict.NEGATIVE_DEFINITE, Verdict.NEGATIVE_SEMIDEFINITE):
-            if self.counterexample is not None and self.counterexample.quantity == "vdot":
-                raise ModelError("A V-dot counterexample contradicts a negative verdict.")
+        negative = self.verdict in (Verdict.NEGATIVE_DEFINITE, Verdict.NEGATIVE_SEMIDEFINITE)
+        cex = self.counterexample
+        if negative and cex is not None and cex.quantity == "vdot":
+            raise ModelError("A V-dot counterexample contradicts a negative verdict.")
 
     @property
     def proven(self) -> bool:
@@ -164,7 +165,7 @@ def _forms(sys, vdot, law, V):
     yield "simplified", sp.Add.make_args(vdot)
     yield "expanded", sp.Add.make_args(sp.expand(vdot))
     grad = [sp.diff(V, s) for s in sys.states]
-    drift = sp.Add(*[g * fi.xreplace({u: 0 for u in sys.inputs}) for g, fi in
+    drift = sp.Add(*[g * fi.xreplace(dict.fromkeys(sys.inputs, 0)) for g, fi in
                      zip(grad, sys.f)])
     groups = [sp.simplify(drift)] if drift != 0 else []
     for u in sys.inputs:

@@ -25,7 +25,7 @@ __all__ = ["OCPProblem", "check_boundary"]
 # ---------------------------------------------------------------- validation
 def _number(value, what: str) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float, np.number)):
-        raise ValueError(  # noqa: TRY004 -- callers (and the CLI) expect ValueError
+        raise ValueError(
             f"{what} must be a number; got {type(value).__name__} {value!r}.")
     return float(value)
 

@@ -182,6 +182,15 @@ def _as_list(results) -> list:
     return list(results) if isinstance(results, (list, tuple)) else [results]
 
 
+def _require(results, attribute: str, why: str) -> list:
+    """The results as a list, each carrying ``attribute`` (else ValueError naming them)."""
+    results = _as_list(results)
+    missing = [i for i, r in enumerate(results) if getattr(r, attribute) is None]
+    if missing:
+        raise ValueError(f"results {missing} carry {why}")
+    return results
+
+
 def _labels(results, labels) -> list[str]:
     if labels is None:
         return [r.controller for r in results] if len(results) > 1 else [""]
@@ -311,11 +320,8 @@ def plot_lyapunov(results, *, labels: Sequence[str] | None = None,
     robot in place; there the polar angles alpha, delta of (3.8) are no longer small and
     V says nothing about convergence, so each curve stops at the entry, marked by a dot.
     """
-    results = [r for r in _as_list(results)]
-    missing = [i for i, r in enumerate(results) if r.V is None]
-    if missing:
-        raise ValueError(f"results {missing} carry no V(t): only pose runs do. Fix: pass "
-                         "simulations of a PoseController.")
+    results = _require(results, "V", "no V(t): only pose runs do. Fix: pass simulations "
+                       "of a PoseController.")
     fig, ax = _figure()
     ax = ax[0, 0]
     for res, label in zip(results, _labels(results, labels)):
@@ -336,11 +342,8 @@ def plot_lyapunov(results, *, labels: Sequence[str] | None = None,
 def plot_tracking_error(results, *, labels: Sequence[str] | None = None, log: bool = False,
                         path=None, overwrite: bool = False) -> Figure:
     """|p - p_d| against time for tracking runs (e.g. open loop versus closed loop)."""
-    results = _as_list(results)
-    missing = [i for i, r in enumerate(results) if r.tracking_error is None]
-    if missing:
-        raise ValueError(f"results {missing} carry no tracking error: only runs with a "
-                         "reference do. Fix: pass simulations made with reference=...")
+    results = _require(results, "tracking_error", "no tracking error: only runs with a "
+                       "reference do. Fix: pass simulations made with reference=...")
     fig, ax = _figure()
     ax = ax[0, 0]
     for res, label in zip(results, _labels(results, labels)):
