@@ -263,6 +263,16 @@ def test_monte_carlo_matches_simulate_and_keeps_trajectories(pose, capsys):
     assert "monte carlo" not in capsys.readouterr().err
 
 
+def test_monte_carlo_progress_without_tqdm(pose, capsys, monkeypatch):
+    """Without tqdm the progress is a plain line on stderr every tenth of the runs."""
+    import sys as _sys
+    monkeypatch.setitem(_sys.modules, "tqdm.auto", None)   # import now raises ImportError
+    x0s = [[1.0 + 0.1 * i, 0.0, 0.0] for i in range(20)]
+    monte_carlo(models.unicycle(), pose, x0s, tf=0.5, dt=0.01, progress=True)
+    lines = [ln for ln in capsys.readouterr().err.splitlines() if "monte carlo" in ln]
+    assert lines[-1] == "monte carlo: 20/20 runs" and len(lines) == 10
+
+
 # ---------------------------------------------------------------- tracking
 def test_open_loop_replays_the_trajectory_and_feedback_beats_it_under_noise(
         tracker, wave_trajectory):

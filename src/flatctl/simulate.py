@@ -18,6 +18,7 @@ row k of an input being the one held on [t_k, t_k+1).
 from __future__ import annotations
 
 import math
+import sys
 import time
 from dataclasses import dataclass
 from functools import lru_cache
@@ -299,9 +300,26 @@ def _progress_bar(progress, runs: int, first_seconds: float):
         return None
     try:
         from tqdm.auto import tqdm
-    except ImportError:  # tqdm is optional: no bar
-        return None
+    except ImportError:  # tqdm is optional: a plain line on stderr instead
+        return _TextProgress(runs)
     return tqdm(total=runs, initial=1, unit="run", desc="monte carlo")
+
+
+class _TextProgress:
+    """Progress on stderr in tenths, for machines without tqdm (same update/close)."""
+
+    def __init__(self, total: int):
+        self.total, self.done, self.shown = total, 1, 0
+
+    def update(self, n: int = 1) -> None:
+        self.done += n
+        tenth = 10 * self.done // self.total
+        if tenth > self.shown:
+            self.shown = tenth
+            print(f"monte carlo: {self.done}/{self.total} runs", file=sys.stderr, flush=True)
+
+    def close(self) -> None:
+        pass
 
 
 def monte_carlo(sys, controller, x0s, *, tf: float, dt: float, reference=None,
@@ -319,7 +337,7 @@ def monte_carlo(sys, controller, x0s, *, tf: float, dt: float, reference=None,
     x0s : array_like, shape (runs, nx)
     progress : bool, optional
         A tqdm bar: None shows it when the first run predicts more than a second in all;
-        True/False force it. Without tqdm installed there is no bar.
+        True/False force it. Without tqdm installed, a line on stderr every tenth.
     trajectories : bool
         Keep every state (runs, n+1, nx) (at most MAX_TRAJECTORY_BYTES); default only the
         final states.
