@@ -46,3 +46,65 @@ def test_non_planar_system_plots_inputs_only():
     sys = fc.System.create("integrator", ["q"], ["u"], {"q": sp.Symbol("u")})
     t = Trajectory(sys, [0, 1], np.zeros((1, 2)), np.ones((1, 2)))
     assert len(plot_trajectory(t).axes) == 1
+
+
+# ---------------------------------------------------------------- simulations
+@pytest.fixture(scope="module")
+def pose_runs():
+    pose = fc.PoseController()
+    return [fc.simulate(fc.unicycle(), pose, x0, tf=40.0, dt=0.01)
+            for x0 in ((-2.0, -1.0, 0.0), (2.0, 1.0, 0.0))]
+
+
+@pytest.fixture(scope="module")
+def track_runs():
+    traj = fc.course_reference(N=20)
+    trk = fc.FlatTracker(kp=2.0, kd=2.0, v_min=1e-3)
+    x0 = traj.states[:, 0]
+    kw = dict(tf=traj.tf, dt=0.02, reference=traj, noise_std=0.447, seed=1)
+    return [fc.simulate(fc.extended_unicycle(), None, x0, **kw),
+            fc.simulate(fc.extended_unicycle(), trk, x0, **kw)]
+
+
+def test_paths_have_units_arrows_and_marks(pose_runs):
+    fig = fc.plot_paths(pose_runs, labels=["a", "b"], goal=(0, 0, 0),
+                        obstacles=[(1.0, -1.0, 0.2)])
+    ax = fig.axes[0]
+    assert ax.get_xlabel() == "x [m]" and ax.get_ylabel() == "y [m]"
+    assert {t.get_text() for t in ax.get_legend().get_texts()} == {"a", "b", "goal"}
+    assert len(ax.collections) >= 3          # heading arrows of both runs and the goal's
+    assert len(ax.patches) == 1              # the obstacle
+
+
+def test_states_and_inputs_with_units_and_bounds(pose_runs):
+    fig = fc.plot_states(pose_runs[0])
+    assert [a.get_ylabel() for a in fig.axes] == ["x [m]", "y [m]", "theta [rad]"]
+    fig = fc.plot_inputs(pose_runs[0], bounds={"v": (-0.5, 0.5), "omega": (-1.0, 1.0)})
+    assert [a.get_ylabel() for a in fig.axes] == ["v [m/s]", "omega [rad/s]"]
+    v_ax = fig.axes[0]
+    assert sorted(ln.get_ydata()[0] for ln in v_ax.lines if ln.get_label() == "bound") == \
+        [-0.5, 0.5]
+
+
+def test_lyapunov_log_scale_stops_at_final_approach(pose_runs):
+    fig = fc.plot_lyapunov(pose_runs, labels=["a", "b"])
+    ax = fig.axes[0]
+    assert ax.get_yscale() == "log"
+    curve = ax.lines[0]
+    assert curve.get_xdata()[-1] < pose_runs[0].times[-1]   # cut at the ball entry
+    assert np.all(np.diff(curve.get_ydata()) <= 1e-12)      # V decreases on this run
+
+
+def test_tracking_error_and_errors(track_runs, pose_runs, tmp_path):
+    fig = fc.plot_tracking_error(track_runs, labels=["open", "closed"])
+    labels = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    assert labels[0].startswith("open (RMS") and labels[1].startswith("closed (RMS")
+    with pytest.raises(ValueError, match="no tracking error"):
+        fc.plot_tracking_error(pose_runs)
+    with pytest.raises(ValueError, match="no V"):
+        fc.plot_lyapunov(track_runs)
+    target = tmp_path / "paths.pdf"
+    fc.plot_paths(track_runs, path=target)
+    assert target.read_bytes()[:4] == b"%PDF"
+    with pytest.raises(FileExistsError):
+        fc.plot_paths(track_runs, path=target)
