@@ -362,7 +362,8 @@ def wrap(tree, needed: bool) -> str:
 def test_printed_trees_parse_back_identically(tree):
     try:
         built = build(tree)
-    except (ZeroDivisionError, ValueError):  # pragma: no cover - sympy never raises here
+    except (ZeroDivisionError, ValueError, TypeError):
+        # sympy itself refuses some trees, e.g. atan2(0, 0/0) raises "Invalid NaN comparison"
         assume(False)
     assume(not built.has(sp.zoo, sp.oo, sp.nan, sp.I))
     text = show(tree)

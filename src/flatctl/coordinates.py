@@ -17,7 +17,7 @@ import numpy as np
 import sympy as sp
 
 from .errors import ModelError
-from .system import System
+from .system import System, key_name
 
 __all__ = ["change_coordinates", "polar_coordinates", "goal_frame", "goal_frame_map"]
 
@@ -31,7 +31,7 @@ def _named(sys: System, mapping: Mapping, keys: Sequence[sp.Symbol], what: str,
     names = {k.name: k for k in keys}
     out = {}
     for key, value in mapping.items():
-        kn = key if isinstance(key, str) else getattr(key, "name", repr(key))
+        kn = key_name(key)
         if kn not in names:
             raise ModelError(f"The {what} map names {kn!r}, which is not one of "
                              f"{sorted(names)}.")

@@ -30,6 +30,11 @@ _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 _RESERVED = frozenset({"pi", "E", "I", "oo", "nan", "zoo"})
 
 
+def key_name(key: object) -> str:
+    """The name a mapping key stands for: a str itself, a Symbol its ``name``."""
+    return key if isinstance(key, str) else getattr(key, "name", repr(key))
+
+
 def _check_name(name: object, role: str, system: str) -> str:
     if not isinstance(name, str):
         raise ModelError(
@@ -149,8 +154,7 @@ class System:
         if not isinstance(name, str) or not name.strip():
             raise ModelError(f"A system needs a non-empty name; got {name!r}.")
         positive, nonnegative = set(positive), set(nonnegative)
-        declared = [_n if isinstance(_n, str) else getattr(_n, "name", _n)
-                    for _n in (*states, *parameters)]
+        declared = [key_name(_n) for _n in (*states, *parameters)]
         for group, label in ((positive, "positive"), (nonnegative, "nonnegative")):
             unknown = sorted(g for g in group if g not in declared)
             if unknown:
@@ -191,7 +195,7 @@ class System:
         if isinstance(dynamics, Mapping):
             keyed = {}
             for k, v in dynamics.items():
-                kn = k if isinstance(k, str) else getattr(k, "name", repr(k))
+                kn = key_name(k)
                 if kn not in names:
                     raise ModelError(f"Dynamics of {name!r} name {kn!r}, which is not a state; "
                                      f"states: {names}.")
@@ -303,7 +307,7 @@ class System:
                              f"{type(law).__name__}.")
         out: dict[sp.Symbol, sp.Expr] = {}
         for key, value in law.items():
-            kn = key if isinstance(key, str) else getattr(key, "name", repr(key))
+            kn = key_name(key)
             if kn not in self.input_names:
                 raise ModelError(f"The law names {kn!r}, which is not an input of "
                                  f"{self.name!r}; inputs: {list(self.input_names)}.")
