@@ -67,7 +67,7 @@ NODES = {
 @pytest.mark.parametrize("name", list(NODES))
 def test_every_node_against_lambdify(name):
     expr = NODES[name]
-    reference = sp.lambdify((x, y, z), expr, modules=[*bridge.REFERENCE_MODULES[:1], "scipy",
+    reference = sp.lambdify((x, y, z), expr, modules=[*NUMPY_MODULES[:1], "scipy",
                                                       "numpy"])
     cols = points()
     with np.errstate(all="ignore"):
@@ -150,7 +150,7 @@ def test_wrap_lands_in_the_half_open_interval_with_its_tie_rule():
     assert got[2] == math.pi and got[3] == math.pi            # 3pi, -3pi (as doubles)
     odd = np.arange(-1999, 2000, 2)                           # k*pi: at the tie, +-rounding
     assert np.all(np.abs(np.abs(got[19:]) - math.pi) <= 4e-16 * np.abs(odd) * math.pi)
-    np.testing.assert_array_equal(got, bridge.np_wrap_angle_strict(v))   # bitwise twin
+    np.testing.assert_array_equal(got, np_wrap_angle(v))   # bitwise twin
     with mpmath.workdps(60):
         for a, w in zip(WRAP_POINTS[:19], got[:19]):
             turns = (mpmath.mpf(a) - mpmath.mpf(w)) / (2 * mpmath.pi)

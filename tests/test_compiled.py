@@ -14,7 +14,7 @@ import sympy as sp
 
 import flatctl.compiled as fcomp
 from flatctl import cbuild, law_functions, laws
-from flatctl.bridge import np_wrap_angle_strict as wrap
+from flatctl.functions import np_wrap_angle as wrap
 from flatctl.controllers import FlatTracker, PoseController
 from flatctl.errors import CodegenError, ModelError, PoleError
 from flatctl.functions import saturate, signed_floor, wrap_angle

@@ -24,8 +24,9 @@ Conversions are memoised per sub-expression and run without recursion, so large
 expressions whose sub-trees are shared convert in time linear in their number of
 distinct nodes and give a CasADi graph of the same size.
 
-:data:`REFERENCE_MODULES` makes ``sympy.lambdify`` evaluate the same symbolic vocabulary
-with numpy (wrap with the same correction step), for independent cross-checks.
+:data:`flatctl.functions.NUMPY_MODULES` makes ``sympy.lambdify`` evaluate the same
+symbolic vocabulary with numpy (wrap with the same correction step), for independent
+cross-checks.
 """
 
 from __future__ import annotations
@@ -38,14 +39,12 @@ import sympy as sp
 from sympy.core.function import AppliedUndef
 
 from .errors import CodegenError
-from .functions import NUMPY_MODULES, np_wrap_angle, wrap_angle
+from .functions import wrap_angle
 
 __all__ = [
-    "REFERENCE_MODULES",
     "SINC_SERIES_BELOW",
     "SUPPORTED",
     "casadi_function",
-    "np_wrap_angle_strict",
     "system_function",
     "to_casadi",
     "unsupported",
@@ -92,13 +91,6 @@ def _wrap(x):
     return ca.if_else(y <= -np.pi, y + _TWO_PI, y)
 
 
-#: The numpy twin of the bridge's wrap (kept under this name for callers).
-np_wrap_angle_strict = np_wrap_angle
-
-
-#: ``modules=`` for ``sympy.lambdify``: the numpy twin of the bridge's wrap, then numpy
-#: (whose printer evaluates ``sinc(X)`` as ``numpy.sinc(X/pi)``, exact at 0).
-REFERENCE_MODULES = NUMPY_MODULES
 
 
 # ---------------------------------------------------------------- removable singularities

@@ -29,6 +29,7 @@ import numpy as np
 import sympy as sp
 
 from . import bridge, cbuild
+from .functions import NUMPY_MODULES
 
 __all__ = ["PARALLEL_ROWS", "baked_function", "default_threads", "flagged_function",
            "generic_function", "native", "native_batch", "reference_function", "vm_batch"]
@@ -105,7 +106,7 @@ def reference_function(law, params: Mapping[str, float]) -> Callable:
     dt = [law.step if law.step is not None else sp.Dummy("dt")] if law.memory else []
     symbols = [*law.states, *law.reference, *law.parameters, *law.memory, *dt]
     groups = [list(law.exprs)] + ([list(law.memory_next)] if law.memory else [])
-    fns = [sp.lambdify(symbols, g, modules=bridge.REFERENCE_MODULES) for g in groups]
+    fns = [sp.lambdify(symbols, g, modules=NUMPY_MODULES) for g in groups]
 
     def evaluate(X, R, M=None, DT=None):
         X, R = np.atleast_2d(X), np.atleast_2d(R)

@@ -32,6 +32,7 @@ __all__ = [
     "initial_speed",
     "kinematic_tracking_law",
     "pose_feedback_law",
+    "pose_polar_map",
     "pose_law",
     "pose_lyapunov",
     "pose_system",
@@ -159,6 +160,15 @@ def pose_law(polar: System) -> dict[sp.Symbol, sp.Expr]:
     return polar.law({"v": v, "omega": omega})
 
 
+def pose_polar_map(pose, goal) -> dict[str, sp.Expr]:
+    """(3.8) of ``pose`` = (x, y, theta) seen from ``goal``, as the compiled law uses it:
+    ``{"rho": ..., "alpha": ..., "delta": ...}`` with alpha and delta wrapped to (-pi, pi].
+    """
+    xe, ye, the = goal_frame_map(*pose, goal)
+    alpha = wrap_angle(sp.atan2(ye, xe) - the + sp.pi)
+    return {"rho": sp.sqrt(xe**2 + ye**2), "alpha": alpha, "delta": wrap_angle(alpha + the)}
+
+
 def pose_feedback_law(saturation: str = "clip") -> FeedbackLaw:
     """The complete pose controller: (3.11) in the goal frame, as compiled to code.
 
@@ -184,10 +194,7 @@ def pose_feedback_law(saturation: str = "clip") -> FeedbackLaw:
     x, y, th, xg, yg, thg = sp.symbols("x y theta x_g y_g theta_g", real=True)
     k1, k2, k3, v_max, w_max, eps = sp.symbols("k1 k2 k3 v_max omega_max rho_eps",
                                                positive=True)
-    xe, ye, the = goal_frame_map(x, y, th, (xg, yg, thg))
-    alpha = wrap_angle(sp.atan2(ye, xe) - the + sp.pi)
-    polar_values = {"rho": sp.sqrt(xe**2 + ye**2), "alpha": alpha,
-                    "delta": wrap_angle(alpha + the)}
+    polar_values = pose_polar_map((x, y, th), (xg, yg, thg))
     polar = pose_system()
     swap = {polar[n]: e for n, e in polar_values.items()}
     swap.update({polar["k1"]: k1, polar["k2"]: k2, polar["k3"]: k3})

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
-from .bridge import np_wrap_angle_strict
+from .functions import np_wrap_angle
 
 __all__ = ["CONVERGED_HEADING", "CONVERGED_POSITION", "MonteCarloResult", "SimulationResult",
            "converged", "pose_errors"]
@@ -53,7 +53,7 @@ def pose_errors(states, goal, state_names=("x", "y", "theta")) -> tuple[np.ndarr
     s, g = np.asarray(states, dtype=float), np.asarray(goal, dtype=float)
     ix, iy, ith = (list(state_names).index(n) for n in ("x", "y", "theta"))
     position = np.hypot(s[..., ix] - g[..., 0], s[..., iy] - g[..., 1])
-    heading = np.abs(np_wrap_angle_strict(s[..., ith] - g[..., 2]))
+    heading = np.abs(np_wrap_angle(s[..., ith] - g[..., 2]))
     return position, heading
 
 

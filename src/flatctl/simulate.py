@@ -28,11 +28,9 @@ import sympy as sp
 
 from . import bridge
 from . import simsetup as _setup
-from .bridge import np_wrap_angle_strict
-from .coordinates import goal_frame_map
 from .errors import ModelError, SimulationError
-from .functions import wrap_angle
-from .laws import pose_lyapunov
+from .functions import np_wrap_angle
+from .laws import pose_lyapunov, pose_polar_map
 from .rollout import ChunkedMap, compiled_rollout
 from .simresult import (
     CONVERGED_HEADING,
@@ -161,7 +159,7 @@ def _final_errors(plan: _Plan, finals) -> tuple[np.ndarray, np.ndarray]:
     position = np.hypot(finals[:, sn.index("x")] - row[jx], finals[:, sn.index("y")] - row[jy])
     if "theta" not in sn:
         return position, nan
-    wrapped = np_wrap_angle_strict(finals[:, sn.index("theta")] - _reference_heading(plan, row))
+    wrapped = np_wrap_angle(finals[:, sn.index("theta")] - _reference_heading(plan, row))
     return position, np.abs(wrapped)
 
 
@@ -183,10 +181,7 @@ def _lyapunov_map(backend: str) -> ChunkedMap:
     x, y, th, xg, yg, thg = sp.symbols("x y theta x_g y_g theta_g", real=True)
     polar = System.create("pose-polar", ["rho", "alpha", "delta"], [], [0, 0, 0], ["k3"],
                           positive=["k3"], nonnegative=["rho"])
-    xe, ye, the = goal_frame_map(x, y, th, (xg, yg, thg))
-    alpha = wrap_angle(sp.atan2(ye, xe) - the + sp.pi)
-    values = {polar["rho"]: sp.sqrt(xe**2 + ye**2), polar["alpha"]: alpha,
-              polar["delta"]: wrap_angle(alpha + the)}
+    values = {polar[n]: e for n, e in pose_polar_map((x, y, th), (xg, yg, thg)).items()}
     V = pose_lyapunov(polar).xreplace(values)
     fn = bridge.casadi_function("pose_lyapunov", [("x", (x, y, th)), ("goal", (xg, yg, thg)),
                                                   ("k3", (polar["k3"],))], [("V", [V])])
