@@ -127,6 +127,32 @@ def test_a_tracker_without_a_registered_kind_sweeps_through_a_factory():
     assert (ds.position_error.sel(q=10.0) < ds.position_error.sel(q=1.0)).all()
 
 
+def test_an_mpc_tracker_is_rebuilt_from_its_recipe_with_integer_overrides():
+    # the MPC records how it was made; a parameter set overrides its horizon N, and the
+    # sweep's float 10.0 comes back to the builder as the integer it asked for
+    traj = fc.course_reference()
+    sys = fc.extended_unicycle()
+    mpc = fc.mpc_tracker(sys, traj, np.diag([10.0, 10.0, 1.0, 1.0]), np.eye(2), N=10, dt=0.1,
+                         bounds={"a": (-0.5, 0.5), "omega": (-1.0, 1.0)})
+    x0s = traj.states[:, 0] + np.array([[0.0, 0.0, 0.0, 0.0], [0.2, -0.1, 0.0, 0.05]])
+    ds = sweep(sys, mpc, starts=x0s, tf=4.0, dt=0.1, reference=traj, params={"N": [5, 10]})
+    assert (ds.status.values == 0).all()
+    mc = monte_carlo(sys, mpc, x0s, tf=4.0, dt=0.1, reference=traj, progress=False)
+    ten = ds.sel(N=10).isel(noise_std=0, seed=0)
+    finals = np.column_stack([ten[f"final_{s}"].values for s in sys.state_names])
+    assert np.array_equal(finals, mc.final_states)
+    five = ds.sel(N=5).isel(noise_std=0, seed=0)
+    assert not np.array_equal(five.final_x.values, ten.final_x.values)
+    # inputs stay inside the bounds the MPC was built with
+    assert float(ds.max_abs_a.max()) <= 0.5 + 1e-12
+    assert float(ds.max_abs_omega.max()) <= 1.0 + 1e-12
+    # a horizon that is no integer fails its runs (status 2, the builder's message kept)
+    bad = _quiet(sweep, sys, mpc, starts=x0s[:1], tf=1.0, dt=0.1, reference=traj,
+                 params={"N": [2.5]})
+    assert (bad.status.values == 2).all()
+    assert "must be an integer" in json.loads(bad.attrs["messages"])[0]
+
+
 # 6000 steps: the entry lies in the last scored block; 24 000 steps: four blocks earlier
 @pytest.mark.parametrize("tf, dt", [(60.0, 0.01), (120.0, 0.005)])
 def test_scores_agree_with_a_simulate_run(tf, dt):
@@ -378,6 +404,21 @@ def test_dask_local_cluster_equals_the_local_threads_bit_for_bit(cluster, starts
     spec = sweep(fc.unicycle(), POSE.to_spec(), scheduler=cluster, **{**kw, "params": None})
     local = sweep(fc.unicycle(), POSE, **{**kw, "params": None})
     assert np.array_equal(spec.final_theta.values, local.final_theta.values)
+
+
+@pytest.mark.slow
+def test_a_tv_lqr_runs_on_dask_workers_from_its_recipe(cluster):
+    traj = fc.course_reference()
+    sys = fc.extended_unicycle()
+    lqr = fc.lqr_tracker(sys, traj, np.diag([10.0, 10.0, 1.0, 1.0]), np.eye(2), dt=0.1)
+    x0s = traj.states[:, 0] + np.array([[0.0, 0.0, 0.0, 0.0], [0.2, -0.1, 0.0, 0.05]])
+    kw = dict(starts=x0s, tf=traj.tf, dt=0.1, reference=traj)
+    there = sweep(sys, lqr, scheduler=cluster, chunk_size=1, **kw)
+    here = sweep(sys, lqr, **kw)
+    assert there.attrs["engine"] == "dask:client"
+    for name in here.data_vars:
+        assert np.array_equal(here[name].values, there[name].values, equal_nan=True), name
+    assert (there.status.values == 0).all()
 
 
 @pytest.mark.slow

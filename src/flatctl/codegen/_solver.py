@@ -30,6 +30,7 @@ from __future__ import annotations
 import ctypes
 import hashlib
 import json
+import os
 import shutil
 import tempfile
 from collections.abc import Callable
@@ -46,7 +47,8 @@ from ..errors import CodegenError, OutputExistsError
 from . import _templates as ct
 from ._emit import emit_function
 from ._harness import STRICT_C_FLAGS
-from ._kit import kit_conflicts, write_kit
+from .._files import ensure_folder, write_file, write_files
+from ._kit import kit_conflicts, kit_files, kit_owned
 from ._names import check_identifier, include_guard
 from ._precision import precision_of
 from ._sidecar import SIDECAR_FORMAT, check_matching, read_sidecar, targets
@@ -373,7 +375,7 @@ def write_solver_c(controller, directory, name: str, force: bool, precision: str
                            "1e-9 and below). Fix: precision='double'.")
     directory = Path(directory)
     paths = targets(directory, name)
-    existing = [p for p in paths if p.exists()] + kit_conflicts(directory)
+    existing = [p for p in paths if os.path.lexists(p)] + kit_conflicts(directory)
     if existing and not force:
         raise OutputExistsError(f"{existing[0]} exists already; nothing was written. Fix: "
                                 "pass force=True (CLI: --force) to overwrite, or choose "
@@ -393,11 +395,11 @@ def write_solver_c(controller, directory, name: str, force: bool, precision: str
                           for p, t in zip(paths, texts)},
                "readme": _readme(controller, name)}
     texts.append(json.dumps(sidecar, indent=2, allow_nan=False) + "\n")
-    directory.mkdir(parents=True, exist_ok=True)
-    for p, t in zip(paths, texts):
-        p.write_text(t)
-    kit = write_kit(directory)
-    return CodegenResult(name, directory, (*paths, *kit), (f"{name}_step",), spec, "double")
+    ensure_folder(directory)
+    # all the files or none (checked first, temp + fsync + rename, links never followed)
+    written = write_files({**dict(zip(paths, texts)), **kit_files(directory, sidecar)},
+                          force=force, replace=kit_owned(directory))
+    return CodegenResult(name, directory, written, (f"{name}_step",), spec, "double")
 
 
 # ---------------------------------------------------------------- verification
@@ -425,7 +427,7 @@ def _build(directory: Path, name: str, compiler, flags, build_dir):
     folder = Path(temp.name if temp is not None else build_dir)
     folder.mkdir(parents=True, exist_ok=True)
     harness = folder / f"{name}_harness.c"
-    harness.write_text(_harness(name))
+    write_file(harness, _harness(name), force=True)
     lib = folder / f"lib{name}_harness.so"
     run_compiler(compile_command(compiler, [directory / f"{name}.c", harness], lib,
                                  (*flags, *SHARED_FLAGS, f"-I{directory}")), f"{name}.c")

@@ -284,5 +284,9 @@ def lqr_tracker(sys: System, reference, Q, R, *, dt: float, bounds: Mapping | No
     >>> trk(rows[0, :3], rows[0]).tolist()    # on the reference: u = u_d
     [1.0, 0.0]
     """
-    return LQRTracker(sys, reference, Q, R, dt=dt, bounds=bounds, Qf=Qf, frozen=frozen,
+    tracker = LQRTracker(sys, reference, Q, R, dt=dt, bounds=bounds, Qf=Qf, frozen=frozen,
                       outputs=outputs, backend=backend)
+    # how it was made: data that pickles, so a sweep's workers can build it again
+    tracker.recipe = (lqr_tracker, dict(sys=sys, reference=reference, Q=Q, R=R, dt=dt, bounds=bounds, Qf=Qf,
+                  frozen=frozen, outputs=outputs, backend=backend))
+    return tracker

@@ -529,6 +529,11 @@ def mpc_tracker(sys: System, reference, Q, R, *, N: int, dt: float,
     >>> mpc.step([0.0, 0.0, 0.0], rows[0], 0.5).round(6).tolist(), mpc.counters["fails"]
     ([1.0, 0.0], 0)
     """
-    return MPCTracker(sys, reference, Q, R, N=N, dt=dt, bounds=bounds, method=method,
+    tracker = MPCTracker(sys, reference, Q, R, N=N, dt=dt, bounds=bounds, method=method,
                       iterations=iterations, sqp_iterations=sqp_iterations, terminal=terminal,
                       outputs=outputs, params=params, backend=backend)
+    # how it was made: data that pickles, so a sweep's workers can build it again
+    tracker.recipe = (mpc_tracker, dict(sys=sys, reference=reference, Q=Q, R=R, N=N, dt=dt, bounds=bounds,
+                  method=method, iterations=iterations, sqp_iterations=sqp_iterations,
+                  terminal=terminal, outputs=outputs, params=params, backend=backend))
+    return tracker

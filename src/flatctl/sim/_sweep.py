@@ -23,7 +23,8 @@ from . import _inputs as _setup
 from ._engines import engine_name, map_chunks, progress_bar
 from ._starts import StartSet
 from ._sweepdata import Runs, dataset, warn_failures
-from ._sweepjobs import CallableFactory, InstanceFactory, LawFactory, Payload, SpecFactory
+from ._sweepjobs import (CallableFactory, InstanceFactory, LawFactory, Payload, RecipeFactory,
+                         SpecFactory)
 
 __all__ = ["SWEEP_CHUNK_START_STEPS", "SweepInterrupted", "sweep", "sweep_bytes"]
 
@@ -48,6 +49,9 @@ def _factory(controller, backend: str):
     """A picklable factory for ``controller``: a spec, a compiled law or a function."""
     if isinstance(controller, Mapping):
         return SpecFactory(dict(controller))
+    recipe = getattr(controller, "recipe", None)
+    if isinstance(recipe, tuple) and len(recipe) == 2 and callable(recipe[0]):
+        return RecipeFactory(recipe)
     if hasattr(controller, "law") and hasattr(controller, "function"):
         from ..compile import CONTROLLER_KINDS, CompiledLaw, StatefulCompiledLaw
         spec = controller.to_spec() if callable(getattr(controller, "to_spec", None)) else {}
@@ -193,8 +197,10 @@ def sweep(sys, controller, *, starts, tf: float, dt: float, params=None, seeds=1
         A controller spec (``PoseController(...).to_spec()``, a registered kind), a
         compiled controller (its spec is used when its kind is registered; a
         :func:`~flatctl.compile.compile_law` law is compiled again from its symbolic law;
-        any other controller object, e.g. a TV-LQR, runs as it is on this process's
-        threads, without parameter sets), or a factory ``f(**values) -> controller`` (any
+        a TV-LQR or MPC tracker is built again from its ``recipe``, and parameter sets
+        may override the builder's scalar arguments such as the MPC's ``N`` or
+        ``method``; any other controller object runs as it is on this process's threads,
+        without parameter sets), or a factory ``f(**values) -> controller`` (any
         controller family, on any engine). Workers build the compiled law from this;
         native handles are never pickled.
     starts : StartSet or array_like, shape (n, nx)

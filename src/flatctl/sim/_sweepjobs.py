@@ -119,6 +119,45 @@ class LawFactory:
                            backend=self.backend)
 
 
+class RecipeFactory:
+    """A tracker that records how it was made (``controller.recipe``: its builder, a
+    module-level function, and the arguments, data that pickles), built again per worker;
+    a parameter set overrides the builder's scalar arguments by name (``N``, ``method``,
+    ``iterations`` of an MPC)."""
+
+    portable = True
+    #: Arguments a parameter set may not override: the loop's own step and the engine's.
+    FIXED = frozenset({"dt", "backend"})
+
+    def __init__(self, recipe):
+        self.build, self.arguments = recipe[0], dict(recipe[1])
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(k for k, v in self.arguments.items() if k not in self.FIXED
+                     and isinstance(v, (int, float, str)) and not isinstance(v, bool))
+
+    @property
+    def label(self) -> str:
+        return str(getattr(self.build, "__name__", "tracker"))
+
+    def describe(self) -> dict:
+        return {"kind": "recipe", "builder": self.label,
+                **{k: self.arguments[k] for k in self.names}}
+
+    def __call__(self, values: dict):
+        # a sweep's values arrive as floats; an argument the builder took as an integer
+        # (the MPC's N, its iteration counts) gets an integer back when the value is one
+        given = {}
+        for name, value in values.items():
+            original = self.arguments.get(name)
+            if (isinstance(original, int) and not isinstance(original, bool)
+                    and isinstance(value, float) and value.is_integer()):
+                value = int(value)
+            given[name] = value
+        return self.build(**{**self.arguments, **given})
+
+
 class CallableFactory:
     """A user's function ``factory(**values) -> controller`` (it must pickle for Dask
     workers in other processes: a module-level function or a functools.partial)."""
