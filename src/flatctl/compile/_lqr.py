@@ -191,6 +191,10 @@ class LQRTracker(CompiledLaw):
         The design grid, K (n+1, nu, nx) and P (n+1, nx, nx) on it.
     """
 
+    #: (builder, arguments) when made by the public builder: plain data that pickles, so
+    #: a sweep's workers can build the tracker again (see :func:`flatctl.sim.sweep`).
+    recipe: tuple | None = None
+
     def __init__(self, sys: System, reference, Q, R, *, dt: float, bounds=None, Qf=None,
                  frozen: bool = False, outputs=None, backend: str = "auto"):
         _check_reference(sys, reference)
@@ -287,6 +291,7 @@ def lqr_tracker(sys: System, reference, Q, R, *, dt: float, bounds: Mapping | No
     tracker = LQRTracker(sys, reference, Q, R, dt=dt, bounds=bounds, Qf=Qf, frozen=frozen,
                       outputs=outputs, backend=backend)
     # how it was made: data that pickles, so a sweep's workers can build it again
-    tracker.recipe = (lqr_tracker, dict(sys=sys, reference=reference, Q=Q, R=R, dt=dt, bounds=bounds, Qf=Qf,
-                  frozen=frozen, outputs=outputs, backend=backend))
+    tracker.recipe = (lqr_tracker, dict(sys=sys, reference=reference, Q=Q, R=R, dt=dt,
+                                        bounds=bounds, Qf=Qf, frozen=frozen, outputs=outputs,
+                                        backend=backend))
     return tracker

@@ -216,6 +216,10 @@ class MPCTracker:
     system, trajectory, dt, N, terminal
     """
 
+    #: (builder, arguments) when made by the public builder: plain data that pickles, so
+    #: a sweep's workers can build the tracker again (see :func:`flatctl.sim.sweep`).
+    recipe: tuple | None = None
+
     def __init__(self, sys: System, reference, Q, R, *, N: int, dt: float,
                  bounds: Mapping | None = None, method: str = "rti",
                  iterations: int = ITERATIONS, sqp_iterations: int = SQP_ITERATIONS,
@@ -533,7 +537,8 @@ def mpc_tracker(sys: System, reference, Q, R, *, N: int, dt: float,
                       iterations=iterations, sqp_iterations=sqp_iterations, terminal=terminal,
                       outputs=outputs, params=params, backend=backend)
     # how it was made: data that pickles, so a sweep's workers can build it again
-    tracker.recipe = (mpc_tracker, dict(sys=sys, reference=reference, Q=Q, R=R, N=N, dt=dt, bounds=bounds,
-                  method=method, iterations=iterations, sqp_iterations=sqp_iterations,
-                  terminal=terminal, outputs=outputs, params=params, backend=backend))
+    tracker.recipe = (mpc_tracker, dict(sys=sys, reference=reference, Q=Q, R=R, N=N, dt=dt,
+                                        bounds=bounds, method=method, iterations=iterations,
+                                        sqp_iterations=sqp_iterations, terminal=terminal,
+                                        outputs=outputs, params=params, backend=backend))
     return tracker
