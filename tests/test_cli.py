@@ -223,6 +223,28 @@ def test_simulate_track_json(capsys):
     assert data["rms_error"] < 0.1
 
 
+@pytest.mark.parametrize("blocker", ["dangling link", "foreign kit file"])
+def test_demo_refuses_before_it_runs_when_anything_is_in_the_way(capsys, tmp_path, blocker,
+                                                                  monkeypatch):
+    out = tmp_path / "demo"
+    (out / "c").mkdir(parents=True)
+    if blocker == "dangling link":   # exists() is False for it; the demo must still see it
+        (out / "tracking_error.png").symlink_to(tmp_path / "elsewhere.png")
+    else:                            # a CMakeLists.txt of the user's own, not flatctl's
+        (out / "c" / "CMakeLists.txt").write_text("project(mine)\n")
+    from flatctl.cli import _demo
+
+    def no_work():
+        raise AssertionError("the demo ran although its pre-check should have refused")
+
+    monkeypatch.setattr(_demo, "_verify_step", no_work)
+    status, _, err = run(capsys, "demo", "--out", str(out))
+    assert status == 2 and "nothing was written" in err and "--force" in err
+    assert sorted(p.name for p in out.rglob("*")) == sorted(
+        ["c", "tracking_error.png" if blocker == "dangling link" else "CMakeLists.txt"])
+    assert not (tmp_path / "elsewhere.png").exists()
+
+
 def test_simulate_bad_input(capsys):
     status, _, err = run(capsys, "simulate", "pose")
     assert status == 2 and "--x0" in err

@@ -17,6 +17,7 @@ asked (``force=True``). The course's scenario numbers are the module's constants
 from __future__ import annotations
 
 import math
+import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -173,16 +174,21 @@ def _codegen_step(out: Path, pose, trk, force: bool) -> dict:
 
 
 def _figures(out: Path, traj, parking, tracking, force: bool) -> None:
+    """Render the five figures in memory, then write them as one set (all or none)."""
     from .. import plot as plotting
-    plotting.plot_trajectory(traj, path=out / "plan.png", overwrite=force)
-    plotting.plot_paths(list(parking.values()), labels=list(parking), goal=(0.0, 0.0, 0.0),
-                        path=out / "parking_paths.png", overwrite=force)
-    plotting.plot_lyapunov(list(parking.values()), labels=list(parking),
-                           path=out / "parking_lyapunov.png", overwrite=force)
-    plotting.plot_paths(list(tracking.values()), labels=list(tracking),
-                        reference=traj, path=out / "tracking_paths.png", overwrite=force)
-    plotting.plot_tracking_error(list(tracking.values()), labels=list(tracking),
-                                 path=out / "tracking_error.png", overwrite=force)
+    from .._files import figure_bytes, write_files
+    figures = {
+        "plan.png": plotting.plot_trajectory(traj),
+        "parking_paths.png": plotting.plot_paths(list(parking.values()), labels=list(parking),
+                                                 goal=(0.0, 0.0, 0.0)),
+        "parking_lyapunov.png": plotting.plot_lyapunov(list(parking.values()),
+                                                       labels=list(parking)),
+        "tracking_paths.png": plotting.plot_paths(list(tracking.values()),
+                                                  labels=list(tracking), reference=traj),
+        "tracking_error.png": plotting.plot_tracking_error(list(tracking.values()),
+                                                           labels=list(tracking))}
+    write_files({out / name: figure_bytes(fig, "png", dpi=plotting.SAVE_DPI)
+                 for name, fig in figures.items()}, force=force, force_name="--force")
 
 
 def run_demo(out="flatctl-demo", *, force: bool = False, seed: int = 1,
@@ -196,7 +202,11 @@ def run_demo(out="flatctl-demo", *, force: bool = False, seed: int = 1,
         anything runs, so nothing is lost).
     """
     out = Path(out)
-    existing = [p for p in _targets(out) if p.exists()]
+    from ..codegen import c_conflicts
+    # links count (a dangling one too), and so do kit files flatctl did not write
+    existing = [p for p in _targets(out) if os.path.lexists(p)] \
+        + [p for n in _C_NAMES for p in c_conflicts(out / "c", n)]
+    existing = list(dict.fromkeys(existing))
     if existing and not force:
         raise OutputExistsError(f"{existing[0]} exists (and {len(existing) - 1} more demo "
                               "files); nothing was written. Fix: pass --force to overwrite "

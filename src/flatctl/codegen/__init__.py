@@ -14,7 +14,7 @@ May import: :mod:`flatctl.errors`, :mod:`flatctl.symbolic`, :mod:`flatctl.verify
 """
 
 from ._harness import STRICT_C_FLAGS, BuiltC, build_c
-from ._kit import KIT_FILES
+from ._kit import KIT_FILES, c_conflicts
 from ._limits import LIMIT_TOL, numerical_limits, shift_pairs
 from ._names import MAX_NAME, check_identifier
 from ._precision import PRECISIONS
@@ -38,6 +38,7 @@ __all__ = [
     "CodegenResult",
     "VerifyReport",
     "build_c",
+    "c_conflicts",
     "check_identifier",
     "generate_c",
     "json_safe",

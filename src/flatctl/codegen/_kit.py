@@ -26,9 +26,9 @@ from pathlib import Path
 from .._files import write_files
 from .._version import __version__
 from . import _templates as ct
-from ._sidecar import sidecars_in
+from ._sidecar import sidecars_in, targets
 
-__all__ = ["KIT_FILES", "kit_conflicts", "kit_files", "kit_owned", "readme_section",
+__all__ = ["KIT_FILES", "c_conflicts", "kit_conflicts", "kit_files", "kit_owned", "readme_section",
            "write_kit"]
 
 KIT_FILES = ("CMakeLists.txt", "library.json", "README.md")
@@ -55,6 +55,16 @@ def kit_conflicts(directory: Path) -> list[Path]:
     file or link (a dangling one too) there without flatctl's marker."""
     return [directory / f for f in KIT_FILES if os.path.lexists(directory / f)
             and not _ours(directory / f)]
+
+
+def c_conflicts(directory, name: str) -> list[Path]:
+    """What :func:`~flatctl.codegen.generate_c` would refuse to replace in ``directory``
+    for the controller ``name`` without ``force``: its four files where a file or link (a
+    dangling one too) is in the way, and kit files flatctl did not write. Empty when
+    nothing is in the way -- a caller can check before any work is done."""
+    directory = Path(directory)
+    return [p for p in targets(directory, name) if os.path.lexists(p)] \
+        + kit_conflicts(directory)
 
 
 def kit_owned(directory: Path) -> list[Path]:

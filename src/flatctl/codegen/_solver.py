@@ -30,7 +30,6 @@ from __future__ import annotations
 import ctypes
 import hashlib
 import json
-import os
 import shutil
 import tempfile
 from collections.abc import Callable
@@ -48,7 +47,7 @@ from . import _templates as ct
 from ._emit import emit_function
 from ._harness import STRICT_C_FLAGS
 from .._files import ensure_folder, write_file, write_files
-from ._kit import kit_conflicts, kit_files, kit_owned
+from ._kit import c_conflicts, kit_files, kit_owned
 from ._names import check_identifier, include_guard
 from ._precision import precision_of
 from ._sidecar import SIDECAR_FORMAT, check_matching, read_sidecar, targets
@@ -375,7 +374,7 @@ def write_solver_c(controller, directory, name: str, force: bool, precision: str
                            "1e-9 and below). Fix: precision='double'.")
     directory = Path(directory)
     paths = targets(directory, name)
-    existing = [p for p in paths if os.path.lexists(p)] + kit_conflicts(directory)
+    existing = c_conflicts(directory, name)
     if existing and not force:
         raise OutputExistsError(f"{existing[0]} exists already; nothing was written. Fix: "
                                 "pass force=True (CLI: --force) to overwrite, or choose "

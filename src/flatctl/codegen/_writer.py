@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -44,7 +43,7 @@ from ..errors import CodegenError, OutputExistsError
 from ..symbolic import short
 from . import _templates as ct
 from ._emit import emit_function
-from ._kit import kit_conflicts, kit_files, kit_owned, readme_section
+from ._kit import c_conflicts, kit_files, kit_owned, readme_section
 from ._limits import float_estimate, numerical_limits, shift_pairs
 from ._names import check_identifier, include_guard
 from ._precision import Precision, precision_of
@@ -402,7 +401,7 @@ def generate_c(controller, directory, name: str = "controller", force: bool = Fa
     name, prec = check_identifier(name), precision_of(precision)
     directory = Path(directory)
     paths = targets(directory, name)
-    existing = [p for p in paths if os.path.lexists(p)] + kit_conflicts(directory)
+    existing = c_conflicts(directory, name)
     if existing and not force:
         raise OutputExistsError(f"{existing[0]} exists already; nothing was written. Fix: "
                                 "pass force=True (CLI: --force) to overwrite, or choose "
