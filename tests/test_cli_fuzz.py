@@ -10,7 +10,8 @@ fuzzed without touching this file. Values are drawn from a pool per kind of opti
 (a horizon, a number of starts) stay small so that one example takes seconds, and each
 example runs under a hang guard that fails the test naming the command line.
 
-A CI profile of ``CI_EXAMPLES`` runs by default; ``THOROUGH_EXAMPLES`` are marked slow.
+A CI profile of ``CI_EXAMPLES`` (every subcommand) runs by default; ``THOROUGH_EXAMPLES``
+more (every subcommand but the demo, whose run takes 5-10 s) are marked slow.
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ from flatctl.cli import build_parser, main
 
 from _support import EXAMPLES
 
-CI_EXAMPLES = 40
+CI_EXAMPLES = 60
 THOROUGH_EXAMPLES = 440
 HANG_GUARD_S = 120
 DOCUMENTED = {0, 1, 2, 3}
@@ -96,18 +97,21 @@ def _pool(action: argparse.Action, bad: bool) -> list[str]:
 
 
 @st.composite
-def command_lines(draw) -> list[str]:
-    """A subcommand with some of its options: at most ``hostile`` of the values bad."""
-    name = draw(st.sampled_from(sorted(COMMANDS)))
+def command_lines(draw, skip: tuple[str, ...] = ()) -> list[str]:
+    """A subcommand (any but ``skip``) with some of its options: at most ``hostile`` of
+    the values bad."""
+    name = draw(st.sampled_from(sorted(set(COMMANDS) - set(skip))))
     hostile = draw(st.sampled_from([0, 0, 1, 1, 2]))
     groups: list[list[str]] = []           # the target, each flag with its value
     actions = [a for a in COMMANDS[name]._actions if not isinstance(a, argparse._HelpAction)]
     for action in actions:
         positional = not action.option_strings
-        if positional or action.required:       # now and then a required one is left out
-            if draw(st.integers(0, 9)) == 0:
+        # hypothesis starts from the simplest draws (0): a required argument given, an
+        # option left out; now and then a required one is left out, an option put in
+        if positional or action.required:
+            if draw(st.integers(0, 9)) == 9:
                 continue
-        elif draw(st.integers(0, 3)) > 0:         # options are left out more often than not
+        elif draw(st.integers(0, 3)) < 3:
             continue
         if action.nargs == 0:
             groups.append([action.option_strings[0]])
@@ -163,7 +167,7 @@ def _check(argv: list[str], tmp_path_factory) -> None:
     assert set(EXAMPLES.iterdir()) == before, f"{line} wrote beside the examples"
 
 
-FUZZ = settings(max_examples=CI_EXAMPLES, deadline=None, database=None, derandomize=True,
+FUZZ = settings(max_examples=CI_EXAMPLES, deadline=None, database=None,
                 suppress_health_check=[HealthCheck.function_scoped_fixture,
                                        HealthCheck.too_slow])
 
@@ -174,9 +178,10 @@ def test_fuzzed_command_lines_end_in_a_documented_status(tmp_path_factory, argv)
     _check(argv, tmp_path_factory)
 
 
+# the demo (5-10 s a run, five options) is fuzzed by the CI profile only
 @pytest.mark.slow
-@settings(FUZZ, max_examples=THOROUGH_EXAMPLES, derandomize=False)
-@given(command_lines())
+@settings(FUZZ, max_examples=THOROUGH_EXAMPLES)
+@given(command_lines(skip=("demo",)))
 def test_fuzzed_command_lines_thoroughly(tmp_path_factory, argv):
     _check(argv, tmp_path_factory)
 
