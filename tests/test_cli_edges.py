@@ -273,3 +273,27 @@ def test_the_demo_lists_its_c_files_in_their_folder():
     report = DemoReport(out, numbers, (out / "plan.png", out / "c" / "tracker.c"),
                         {"total": 1.0}).report()
     assert "files in demo: plan.png, c/tracker.c" in report
+
+
+def test_an_unexpected_exception_is_one_line_and_exit_1(capsys, monkeypatch):
+    # a defect of flatctl's (here: a command that raises RuntimeError) is one line naming
+    # it, exit 1; FLATCTL_DEBUG=1 lets the traceback through for the bug report
+    def broken(args):
+        raise RuntimeError("boom\nsecond line")
+
+    real = cli_main.build_parser
+
+    def patched():
+        parser = real()
+        _subparsers(parser)["gains"].set_defaults(func=broken)
+        return parser
+
+    monkeypatch.setattr(cli_main, "build_parser", patched)
+    monkeypatch.delenv("FLATCTL_DEBUG", raising=False)
+    status, out, err = run(capsys, "gains", "--poles", "-1,-2")
+    assert status == 1 and out == ""
+    assert err.count("\n") == 1 and "internal error: RuntimeError: boom --" in err
+    assert "second line" not in err and "FLATCTL_DEBUG=1" in err
+    monkeypatch.setenv("FLATCTL_DEBUG", "1")
+    with pytest.raises(RuntimeError, match="boom"):
+        main(["gains", "--poles", "-1,-2"])

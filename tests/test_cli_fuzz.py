@@ -1,7 +1,8 @@
 """A CLI fuzz over every subcommand (issue "Hardening", point 8): random option sets with
 good, bad and hostile values end in a documented exit status -- 0 done, 1 refuted or
 failed, 2 bad input, 3 unknown (130 is Ctrl-C, tested in test_cli_edges) -- with no
-traceback on either stream, and nothing written outside the run's own folder.
+traceback on either stream, no "internal error" (the CLI's last-resort line for an
+exception flatctl did not expect), and nothing written beside the examples.
 
 The options are read off the parser itself, so a subcommand or option added later is
 fuzzed without touching this file. Values are drawn from a pool per kind of option
@@ -162,6 +163,8 @@ def _check(argv: list[str], tmp_path_factory) -> None:
     line = f"flatctl {' '.join(argv)}"
     assert status in DOCUMENTED, f"{line}: exit {status}\n{err[-2000:]}"
     assert "Traceback" not in err and "Traceback" not in out, f"{line}\n{err[-3000:]}"
+    if "internal error" in err:    # the CLI's last resort: a defect, never an answer
+        pytest.fail(f"{line}: {err.strip()}")
     if status == 2:
         assert err.strip(), f"{line}: exit 2 with no message"
     assert set(EXAMPLES.iterdir()) == before, f"{line} wrote beside the examples"

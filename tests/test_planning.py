@@ -279,3 +279,20 @@ def test_a_one_sided_rate_bound_on_a_chain_of_integrators(v_bound, N):
     assert t_min - 1e-6 <= traj.tf <= t_min + 0.01
     assert traj.states[1].max() <= v_max + 1e-6 and np.abs(traj.inputs).max() <= 1 + 1e-6
     assert abs(traj.states[0, -1] - 1) < 1e-6 and abs(traj.states[1, -1]) < 1e-6
+
+
+def test_a_model_without_inputs_is_refused_with_a_fix():
+    # found by the CLI fuzz: IPOPT's 'Expected a dense f' escaped as a RuntimeError
+    from flatctl.symbolic import load_model
+    from _support import EXAMPLES
+    sys_ = load_model(EXAMPLES / "duffing_undamped.toml").system
+    with pytest.raises(ModelError, match="no inputs: there is nothing to plan"):
+        plan(sys_, [0.0, 0.0], [0.1, 0.0], tf=0.5)
+
+
+def test_a_zero_input_weight_with_a_fixed_tf_is_a_feasibility_problem():
+    # the cost is structurally zero; the plan still meets the boundary conditions
+    traj = plan(fc.unicycle(), [0, 0, 0], [1, 0, 0], tf=4.0, R=np.zeros((2, 2)),
+                bounds={"v": (-0.5, 0.5), "omega": (-1, 1)})
+    assert traj.stats["status"] == "Solve_Succeeded" and traj.cost == 0.0
+    np.testing.assert_allclose(traj.states[:, -1], [1, 0, 0], atol=1e-8)

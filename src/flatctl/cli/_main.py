@@ -239,6 +239,14 @@ def _run(parser, args) -> int:
     except ValueError as exc:  # a library's bad-value error that slipped through
         _error(parser, args.command, str(exc))
         return EXIT_BAD_INPUT
+    except Exception as exc:  # a defect of flatctl's: one line, the traceback on request
+        if os.environ.get("FLATCTL_DEBUG"):
+            raise
+        first = (str(exc).strip().splitlines() or [""])[0][:300]
+        print(f"flatctl {args.command}: internal error: {type(exc).__name__}: {first} -- "
+              "a defect of flatctl; please report it with this command line "
+              "(FLATCTL_DEBUG=1 shows the traceback).", file=sys.stderr)
+        return EXIT_REFUTED
 
 
 def _status_for(exc: Exception) -> int:

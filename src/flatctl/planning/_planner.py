@@ -145,6 +145,9 @@ class Planner:
         if pb.tf is None:
             cost = cost + pb.time_weight * T
         g = ca.vertcat(*g)
+        # IPOPT needs a dense objective: a structurally zero one (R = 0 and a fixed tf) is
+        # a feasibility problem, stored as an explicit 0
+        cost = ca.densify(cost)
         self._nlp = {"x": w, "p": P, "f": cost, "g": g}
         self._check = ca.Function("check", [w, P], [g, cost]).expand()
         self._solver = self._nlpsol({})

@@ -193,13 +193,18 @@ class OCPProblem:
         Raises
         ------
         ModelError
-            Not a System, unknown names in bounds/params, obstacles without (x, y).
+            Not a System, a System without inputs, unknown names in bounds/params,
+            obstacles without (x, y).
         ValueError
             lo > hi, N < 2, tf <= 0, non-finite values, radius <= 0, bad R or method.
         """
         if not isinstance(sys, System):
             raise ModelError(f"plan() needs a flatctl System; got {type(sys).__name__}. Fix: "
                              "flatctl.builtin('unicycle') or a model file.")
+        if sys.ninputs == 0:
+            raise ModelError(f"{sys.name!r} has no inputs: there is nothing to plan (its "
+                             "motion from x0 is fixed by its dynamics). Fix: plan a model "
+                             "with inputs, or simulate this one.")
         N, tf, weight, margin = _check_scalars(N, tf, time_weight, method, obstacle_margin)
         return cls(sys, N, method, _check_bounds(sys, bounds), tf, weight,
                    _check_R(R, sys.ninputs), _check_obstacles(sys, obstacles), margin,
