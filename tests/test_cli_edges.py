@@ -297,3 +297,82 @@ def test_an_unexpected_exception_is_one_line_and_exit_1(capsys, monkeypatch):
     monkeypatch.setenv("FLATCTL_DEBUG", "1")
     with pytest.raises(RuntimeError, match="boom"):
         main(["gains", "--poles", "-1,-2"])
+
+
+# ---------------------------------------------------------------- found by a new user
+CART = """\
+name = "cart-damper"
+states = ["p", "v"]
+inputs = ["F"]
+positive = ["m", "b"]
+
+[parameters]
+m = 1.5
+b = 0.4
+
+[dynamics]
+p = "v"
+v = "(F - b*v)/m"
+
+[flatness]
+outputs = ["p"]
+
+[plan]
+x0 = [0, 0]
+xf = [2, 0]
+bounds = {F = [-1, 1]}
+tf = 5
+"""
+
+
+def test_compare_scores_a_model_on_its_flat_outputs(capsys, tmp_path):
+    # flat output p (no x, y): every tracker is scored on p, the one the flatness
+    # tracker tracks (it used to fail with "tuple.index(x): x not in tuple")
+    model = tmp_path / "cart.toml"
+    model.write_text(CART)
+    status, out, err = run(capsys, "compare", model, "--json")
+    assert status == 0, err
+    data = json.loads(out)
+    assert data["outputs"] == ["p"]
+    assert set(data["trackers"]) == {"open loop", "flatness", "tv-lqr", "mpc"}
+    for name, score in data["trackers"].items():
+        assert math.isfinite(score["rms_error"]) and score["input_bound_violations"] == 0, name
+    # closed loops track closer than open loop under the same noise
+    assert data["trackers"]["flatness"]["rms_error"] < data["trackers"]["open loop"]["rms_error"]
+
+
+def test_compare_checks_its_plot_path_and_noise_before_it_runs(capsys, tmp_path, monkeypatch):
+    model = tmp_path / "cart.toml"
+    model.write_text(CART)
+    import flatctl.sim as fsim
+
+    def no_work(*args, **kwargs):
+        raise AssertionError("compare ran although its pre-checks should have refused")
+
+    monkeypatch.setattr(fsim, "compare_trackers", no_work)
+    status, out, err = run(capsys, "compare", model, "--plot", tmp_path / "nodir" / "c.png")
+    assert status == 2 and "--plot" in err and "does not exist" in err and out == ""
+    (tmp_path / "c.png").write_bytes(b"mine")
+    status, _, err = run(capsys, "compare", model, "--plot", tmp_path / "c.png")
+    assert status == 2 and "--force" in err
+    assert (tmp_path / "c.png").read_bytes() == b"mine"
+    status, _, err = run(capsys, "compare", model, "--noise", "-1")
+    assert status == 2 and "--noise must be a finite number >= 0" in err
+
+
+@pytest.mark.parametrize("command", ["simulate", "sweep"])
+def test_a_zero_horizon_is_refused_not_read_as_the_default(capsys, tmp_path, command):
+    model = tmp_path / "cart.toml"
+    model.write_text(CART)
+    extra = ["--starts", "2", "--tf", "1"] if command == "sweep" else []
+    status, _, err = run(capsys, command, model, "--law", "mpc", "--horizon", "0", *extra)
+    assert status == 2 and "--horizon must be >= 1" in err
+
+
+def test_value_hints_use_the_flags_and_stay_when_the_command_lacks_them():
+    assert cli_spelling("dt must be > 0; got -0.1. Fix: e.g. dt=0.1.", {"--dt"}) == \
+        "dt must be > 0; got -0.1. Fix: e.g. --dt 0.1."
+    assert cli_spelling("Fix: e.g. tf=10.0.", {"--tf"}) == "Fix: e.g. --tf 10.0."
+    assert cli_spelling("Fix: e.g. noise_std=0.2.", {"--noise"}) == "Fix: e.g. --noise 0.2."
+    # no --dt on this command: the library's spelling is kept, not cut to "e.g. 0.1"
+    assert cli_spelling("Fix: e.g. dt=0.1.", {"--tf"}) == "Fix: e.g. dt=0.1."

@@ -19,6 +19,7 @@ import math
 from pathlib import Path
 
 from ._common import EXIT_OK, UsageError, emit, load_system_arg, parse_floats
+from ._edges import check_output_file
 from ._laws import pole_sets
 
 __all__ = ["cmd_compare", "default_poles", "register"]
@@ -101,6 +102,10 @@ def cmd_compare(args) -> int:
         raise UsageError(f"--horizon must be >= 1 (steps); got {args.horizon}.")
     if not (args.dt > 0 and math.isfinite(args.dt)):
         raise UsageError(f"--dt must be a finite number > 0 (s); got {args.dt}.")
+    if not (args.noise >= 0 and math.isfinite(args.noise)):
+        raise UsageError(f"--noise must be a finite number >= 0 (the input noise std); got "
+                         f"{args.noise}. Fix: e.g. --noise 0.447.")
+    check_output_file(args.plot, force=args.force)     # before any work is done
     if args.target.replace("_", "-") == "extended-unicycle":
         sys_, ref, bounds, extra, params, q, r = _course(args)
     else:
@@ -124,7 +129,8 @@ def cmd_compare(args) -> int:
         plot_comparison(cmp, path=args.plot, overwrite=args.force)
         data["plot"] = str(Path(args.plot).name)
     text = (f"{sys_.name}: {len(trackers)} trackers, noise std {args.noise:g}, seeds 1..."
-            f"{args.seeds}, dt {args.dt:g} s, MPC horizon {args.horizon}\n" + cmp.table())
+            f"{args.seeds}, dt {args.dt:g} s, MPC horizon {args.horizon}, scored on "
+            f"{', '.join(cmp.outputs)}\n" + cmp.table())
     emit(data, text, args.json)
     return EXIT_OK
 

@@ -176,6 +176,10 @@ _HINTS: tuple[tuple[re.Pattern, str, str], ...] = (
                 "file"),
     (re.compile(r"timeout=20 \(CLI: --timeout 20\)"), "--timeout", "--timeout 20"),
     (re.compile(r"pass timeout= / --timeout"), "--timeout", "pass --timeout"),
+    # "Fix: e.g. dt=0.1." from the library's checks, in the flags' spelling
+    (re.compile(r"\bdt=(?=[-+0-9.])"), "--dt", "--dt "),
+    (re.compile(r"\btf=(?=[-+0-9.])"), "--tf", "--tf "),
+    (re.compile(r"\bnoise_std=(?=[-+0-9.])"), "--noise", "--noise "),
 )
 
 
@@ -186,6 +190,6 @@ def cli_spelling(message: str, flags: Iterable[str]) -> str:
     for pattern, needed, cli in _HINTS:
         if needed in known:
             message = pattern.sub(cli, message)
-        else:
+        elif not cli.endswith(" "):   # a value hint ("dt=0.1") stays as it is
             message = re.sub(r"(?:,? or )?" + pattern.pattern, "", message)
     return message

@@ -56,7 +56,10 @@ def _lqr(ctx: LawContext) -> Built:
 def _mpc(ctx: LawContext) -> Built:
     from ..compile import mpc_tracker
     sys_, reference, plant, bounds, Q, R, dt = _setup(ctx)
-    N = int(getattr(ctx.args, "horizon", 20) or 20)
+    given = getattr(ctx.args, "horizon", None)
+    if given is not None and given < 1:   # never read 0 as "the default"
+        raise UsageError(f"--horizon must be >= 1 (steps); got {given}. Fix: e.g. --horizon 20.")
+    N = 20 if given is None else int(given)
     trk = mpc_tracker(sys_, reference, Q, R, N=N, dt=dt, bounds=bounds,
                       params=list(plant.values()) or None)
     return Built(trk, plant, (f"law: nonlinear MPC (RTI), N = {N} steps of {dt:g} s, bounds "
@@ -76,4 +79,5 @@ def add_tracker_options(p) -> None:
     """The flags of ``--law lqr`` and ``--law mpc``."""
     p.add_argument("--Q", default=None, help="--law lqr|mpc: state weights (diagonal)")
     p.add_argument("--R", default=None, help="--law lqr|mpc: input weights (diagonal)")
-    p.add_argument("--horizon", type=int, default=None, help="--law mpc: horizon N in steps")
+    p.add_argument("--horizon", type=int, default=None,
+                   help="--law mpc: horizon N in steps (default 20)")

@@ -115,11 +115,28 @@ def _violations(res: SimulationResult, bounds: Mapping) -> int:
     return count
 
 
+def _flat_outputs(sys, trackers: Mapping):
+    """The flat outputs of a flatness tracker among ``trackers`` when they are states of
+    ``sys`` (that tracker is scored on them only, so all are), else None (the default
+    of :func:`~flatctl.laws.tracking_outputs`: x, y or every state)."""
+    for c in trackers.values():
+        flat = tuple(getattr(getattr(c, "law", None), "flat_outputs", ()) or ())
+        names = tuple(str(o) for o in flat)
+        if names and all(n in sys.state_names for n in names):
+            return names
+    return None
+
+
 def _errors(res: SimulationResult, outputs) -> tuple[float, float, float]:
     err = res.tracking_error
     if err is None:
         raise ModelError(f"The run of {res.controller!r} has no tracking error to score. Fix: "
                          "compare trackers of a reference.")
+    missing = [o for o in outputs if f"error_{o}" not in res.error_names]
+    if missing:
+        raise ModelError(f"The run of {res.controller!r} tracks {list(res.error_names)}, not "
+                         f"{missing}: the trackers are scored on {list(outputs)}. Fix: pass "
+                         "outputs= naming states every tracker tracks.")
     rows = [res.error_names.index(f"error_{o}") for o in outputs]
     norm = np.sqrt(np.sum(err[rows] ** 2, axis=0))
     return float(np.sqrt(np.mean(norm**2))), float(norm.max()), float(norm[-1])
@@ -171,7 +188,8 @@ def compare_trackers(sys, reference, trackers: Mapping, noise_std=0.0,
         ``{input: (lo, hi)}`` the commands are counted against (default: the bounds the
         trackers know, :func:`input_bounds`).
     outputs : sequence of str, optional
-        The states scored (default x, y when present, else every state).
+        The states scored (default: the flat outputs of a flatness tracker among
+        ``trackers`` when they are states, else x, y when present, else every state).
     params : mapping or sequence, optional
         The plant's parameter values (default the reference's own).
     timing_repeats : int
@@ -194,7 +212,8 @@ def compare_trackers(sys, reference, trackers: Mapping, noise_std=0.0,
         raise ModelError(f"The trackers were built for different sample times {sorted(steps)}. "
                          "Fix: build them all for one dt.")
     dt = float(dt if dt is not None else (steps.pop() if steps else 0.1))
-    outputs = tracking_outputs(sys, outputs)
+    outputs = tracking_outputs(sys, _flat_outputs(sys, trackers) if outputs is None
+                               else outputs)
     x0 = reference.states[:, 0] if x0 is None else np.asarray(x0, dtype=float)
     bounds = dict(input_bounds(trackers, sys) if bounds is None else bounds)
     std = _setup.noise_levels(noise_std, sys)
