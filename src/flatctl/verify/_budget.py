@@ -106,5 +106,12 @@ class _Alarm:
         return False
 
 
+#: When the signal's OutOfTime is swallowed (it can land in a garbage-collector callback
+#: or a ``__del__``, where Python prints and ignores exceptions), the timer fires again
+#: this much later; a step that leaves normally cancels it on exit.
+REARM_SECONDS = 0.05
+
+
 def _raise(signum, frame):
+    signal.setitimer(signal.ITIMER_REAL, REARM_SECONDS)
     raise OutOfTime
