@@ -376,3 +376,22 @@ def test_value_hints_use_the_flags_and_stay_when_the_command_lacks_them():
     assert cli_spelling("Fix: e.g. noise_std=0.2.", {"--noise"}) == "Fix: e.g. --noise 0.2."
     # no --dt on this command: the library's spelling is kept, not cut to "e.g. 0.1"
     assert cli_spelling("Fix: e.g. dt=0.1.", {"--tf"}) == "Fix: e.g. dt=0.1."
+
+
+def test_a_tracker_off_the_plans_grid_is_told_the_plans_step(capsys, tmp_path):
+    # the plan steps 5.05 s / 50; the TV-LQR runs at 0.1 s, ends at 5.0 s and cannot
+    # reproduce the reference between its knots: the warning says both, and the step it
+    # suggests makes the run exact
+    model = tmp_path / "cart.toml"
+    model.write_text(CART.replace("tf = 5\n", "tf = 5.05\n"))
+    status, _, err = run(capsys, "simulate", model, "--law", "lqr")
+    assert status == 0
+    assert "not converged at tf = 5 s (the last whole step of 0.1 s before the reference's " \
+           "tf = 5.05 s)" in err
+    suggested = err.split("or --dt ")[1].split(" ")[0]
+    assert float(suggested) == pytest.approx(0.101, rel=1e-12)
+    status, out, err = run(capsys, "simulate", model, "--law", "lqr", "--dt", suggested,
+                           "--json")
+    data = json.loads(out)
+    assert status == 0 and data["converged"] and data["final_position_error"] < 1e-9
+    assert "not converged" not in err

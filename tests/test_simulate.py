@@ -511,3 +511,24 @@ def test_work_that_would_not_fit_is_refused_before_it_runs(pose, monkeypatch):
     monkeypatch.setattr(_inputs, "MAX_RESULT_BYTES", 8 * 101 * 10)
     with pytest.raises(InputError, match=r"100 steps need about .* Fix: at most \d+ steps"):
         simulate(models.unicycle(), pose, [1.0, 0.0, 0.0], tf=1.0, dt=0.01)
+
+
+def test_a_model_files_exact_parameter_values_are_taken_as_numbers():
+    # ModelFile.params holds sympy Rationals; plan and simulate take them as they are
+    import sympy as sp
+
+    from flatctl.planning import plan
+    from flatctl.symbolic import loads_model
+    mf = loads_model('name = "cart"\nstates = ["p", "v"]\ninputs = ["F"]\n'
+                     'positive = ["m"]\n[parameters]\nm = 1.5\n'
+                     '[dynamics]\np = "v"\nv = "F/m"\n')
+    assert isinstance(mf.params["m"], sp.Rational) and mf.params["m"] == sp.Rational(3, 2)
+    traj = plan(mf.system, [0, 0], [1, 0], tf=4.0, N=20, bounds={"F": (-1, 1)},
+                params=mf.params)
+    assert traj.stats["status"] == "Solve_Succeeded"
+    floats = {"m": 1.5}
+    a = simulate(mf.system, None, [0.0, 0.0], tf=4.0, dt=0.01, reference=traj,
+                 params=mf.params, outputs=["p"])
+    b = simulate(mf.system, None, [0.0, 0.0], tf=4.0, dt=0.01, reference=traj,
+                 params=floats, outputs=["p"])
+    np.testing.assert_array_equal(a.states, b.states)

@@ -222,3 +222,16 @@ def test_from_json_takes_parameter_values_from_the_document_or_the_caller():
     assert Trajectory.from_json(doc, spring, params={"k": 3.0}).params.tolist() == [3.0]
     with pytest.raises(ModelError, match=r"needs values of the parameters \['k'\]"):
         Trajectory.from_json(traj.to_json(), spring)
+
+
+def test_a_sample_a_rounding_below_a_knot_takes_the_knots_input():
+    # k * dt computed in floating point lands an ulp or so below the plan's knot; the
+    # input there is the interval the knot starts, not the one before (that shifted a
+    # whole TV-LQR run by one interval and left a 6 cm error)
+    traj = fc.plan(fc.extended_unicycle(), [0, 0, 1, 0], [5, 2, 1, 0], N=20, tf=5.0)
+    knots = traj.time[1:-1]
+    below = np.nextafter(np.nextafter(knots, 0.0), 0.0)          # two ulps below
+    np.testing.assert_array_equal(traj.at(below)[1], traj.at(knots)[1])
+    np.testing.assert_array_equal(traj.at(below)[1], traj.inputs[:, 1:-1])
+    # a real time before the knot is still the interval before
+    np.testing.assert_array_equal(traj.at(knots - 1e-9)[1], traj.inputs[:, :-2])

@@ -166,7 +166,7 @@ def _monte_carlo(args, sys_, controller, x0s_of, tf: float, params=None):
     return mc.to_json(), str(mc), EXIT_OK
 
 
-def _after_run(res, args, tf: float) -> None:
+def _after_run(res, args, tf: float, reference=None) -> None:
     """Warnings after one run: not converged at tf."""
     if res.converged is False:
         heading = res.final_heading_error
@@ -178,7 +178,16 @@ def _after_run(res, args, tf: float) -> None:
         fix = (tighter.get(args.law, "faster --poles (larger gains)")
                if res.reference is not None else "a longer --tf") \
             + (", or less --noise" if args.noise else "")
-        warn("simulate", f"not converged at tf = {tf:g} s: final position error "
+        ref = reference
+        if args.law in tighter and ref is not None and ref.time.size > 1:
+            # the reference is exact only on its own grid: sampled at another dt, the
+            # plan's inputs no longer reproduce its states, which leaves an error
+            plan_dt = float(ref.time[-1] - ref.time[0]) / (ref.time.size - 1)
+            if abs(plan_dt - res.dt) > 1e-9 * plan_dt:
+                fix += f", or --dt {plan_dt!r} (the plan's own step)"
+        short = "" if abs(res.tf - tf) <= 1e-9 * max(1.0, tf) else \
+            f" (the last whole step of {res.dt:g} s before the reference's tf = {tf:g} s)"
+        warn("simulate", f"not converged at tf = {res.tf:g} s{short}: final position error "
              f"{res.final_position_error:.3g} (tolerance 0.001){extra}{noise}. Fix: {fix}.")
 
 
@@ -327,7 +336,7 @@ def _simulate_file(args, kind: str, sys_, model):
         x0 = reference.states[:, 0]
     res = simulate(sys_, built.controller, x0, tf=tf, dt=args.dt, reference=reference,
                    noise_std=args.noise, seed=args.seed, params=built.plant_params)
-    _after_run(res, args, tf)
+    _after_run(res, args, tf, reference)
     if args.plot:
         from ..plot import plot_paths, plot_states
         if sys_.nstates >= 2:

@@ -14,6 +14,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
+import sympy as sp
 
 from ..errors import InputError, ModelError
 from ..symbolic import System, short
@@ -24,9 +25,12 @@ __all__ = ["OCPProblem", "check_boundary"]
 
 # ---------------------------------------------------------------- validation
 def _number(value, what: str) -> float:
+    if isinstance(value, sp.Number) and value.is_real:   # ModelFile.params gives these
+        return float(value)
     if isinstance(value, bool) or not isinstance(value, (int, float, np.number)):
         raise InputError(
-            f"{what} must be a number; got {type(value).__name__} {value!r}.")
+            f"{what} must be a number; got {type(value).__name__} {value!r}. Fix: give a "
+            "float, e.g. 1.0.")
     return float(value)
 
 

@@ -100,6 +100,12 @@ def _flat_exprs(result) -> tuple[tuple[str, ...], list[sp.Expr]]:
     return tuple(names), exprs
 
 
+#: Query times within this fraction of the shortest interval of a knot are read as the
+#: knot (see :meth:`Trajectory.at`): rounding of k * dt, a few ulps, not a real time
+#: before the knot (1e-9 s before a knot of a 0.25 s grid is still the interval before).
+SNAP = 1e-10
+
+
 @dataclass(frozen=True, eq=False, repr=False)
 class Trajectory:
     """A planned trajectory: time, states, inputs and the problem it solved.
@@ -208,8 +214,12 @@ class Trajectory:
 
     def _interpolate(self, tt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         times, N = self.time, self.N
-        k = np.clip(np.searchsorted(times, tt, side="right") - 1, 0, N - 1)
-        s, h = tt - times[k], times[k + 1] - times[k]
+        # a time within SNAP of a knot (k * dt rounding just below k * h) is the knot: the
+        # input of the interval it starts, never the one before (one ulp would otherwise
+        # shift a whole run's inputs by an interval)
+        snap = SNAP * float(np.min(np.diff(times)))
+        k = np.clip(np.searchsorted(times, tt + snap, side="right") - 1, 0, N - 1)
+        s, h = np.maximum(tt - times[k], 0.0), times[k + 1] - times[k]
         xk, uk = self.states[:, k], self.inputs[:, k]
         p = self.params.reshape(-1, 1)
         if self.interpolation == "rk4":
@@ -218,7 +228,7 @@ class Trajectory:
             x = hermite_function(self.system)(xk, self.states[:, k + 1], uk, p, h[None, :],
                                               s[None, :])
         x = np.array(x, dtype=float).reshape(self.system.nstates, tt.size)
-        end, beyond = tt >= self.tf, tt > self.tf
+        end, beyond = tt >= self.tf - snap, tt > self.tf + snap
         x[:, end] = self.states[:, -1:]
         u = np.array(uk, dtype=float)
         u[:, end] = self.inputs[:, -1:]

@@ -15,6 +15,7 @@ import math
 from collections.abc import Mapping
 
 import numpy as np
+import sympy as sp
 
 from ..errors import InputError, ModelError
 from ..symbolic import System
@@ -141,7 +142,9 @@ def parameter_values(sys, params) -> tuple[float, ...]:
         missing = [n for n in names if n not in params]
         if missing:
             raise ModelError(f"params misses {missing} of {sys.name!r}.")
-        params = [params[n] for n in names]
+        # exact values (a ModelFile's params, sympy Rationals) become floats here
+        params = [float(v) if isinstance(v, sp.Number) and v.is_real else params[n]
+                  for n, v in ((n, params[n]) for n in names)]
     return tuple(vector(params if params is not None else [], len(names), "params", names))
 
 
