@@ -303,8 +303,21 @@ def verify_c(directory, name: str = "controller", *, controller=None, n_random: 
     Raises
     ------
     CodegenError
-        Missing or foreign files, no C compiler, or a build error (warnings are errors).
+        Missing or foreign files, no C compiler, or a build error (warnings are errors);
+        ``n_random`` not an integer >= 0, ``flags`` not a sequence of strings.
+
+    Notes
+    -----
+    An MPC is checked on at most 400 random rows (each is a full solver step).
     """
+    if isinstance(n_random, bool) or not isinstance(n_random, (int, np.integer)) \
+            or n_random < 0:
+        raise CodegenError(f"n_random must be an integer >= 0 (random points to compare); "
+                           f"got {n_random!r}. Fix: e.g. n_random=10000.")
+    if flags is not None and (isinstance(flags, (str, bytes))
+                              or not all(isinstance(f, str) for f in flags)):
+        raise CodegenError(f"flags must be a sequence of strings, one flag each; got "
+                           f"{flags!r:.60}. Fix: e.g. flags=['-O2', '-std=c99'].")
     if getattr(controller, "solver", None) is not None:   # an MPC: its own rows and harness
         from ._solver import verify_solver_c
         return verify_solver_c(directory, name, controller, n_random=min(n_random, 400),

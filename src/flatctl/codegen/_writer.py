@@ -395,6 +395,11 @@ def generate_c(controller, directory, name: str = "controller", force: bool = Fa
     >>> out.entry_points  # doctest: +SKIP
     ('pose_controller',)
     """
+    if not (hasattr(controller, "law") and hasattr(controller, "function")):
+        raise CodegenError(f"generate_c needs a compiled controller (PoseController(), "
+                           f"FlatTracker(), compile_law(...), lqr_tracker(...), "
+                           f"mpc_tracker(...)); got {type(controller).__name__} "
+                           f"{controller!r:.40}. Fix: build the controller first.")
     if getattr(controller, "solver", None) is not None:   # an MPC: solver pieces, own entries
         from ._solver import write_solver_c
         return write_solver_c(controller, directory, name, force, precision)

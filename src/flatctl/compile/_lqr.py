@@ -75,6 +75,10 @@ def sample_times(reference, dt: float) -> np.ndarray:
 
 
 def _check_reference(sys: System, reference) -> None:
+    if not isinstance(sys, System):
+        raise ModelError(f"The tracker needs a flatctl System; got {type(sys).__name__} "
+                         f"{sys!r:.60}. Fix: e.g. flatctl.builtin('extended-unicycle') or "
+                         "load_model(FILE).system.")
     if not (hasattr(reference, "at") and hasattr(reference, "system")):
         raise ModelError(f"The reference must be a Trajectory (x_d(t), u_d(t): "
                          f"flatctl.plan(...)); got {type(reference).__name__}.")
@@ -83,6 +87,20 @@ def _check_reference(sys: System, reference) -> None:
         raise ModelError(f"The reference is a trajectory of {theirs.name!r} (states "
                          f"{list(theirs.state_names)}, inputs {list(theirs.input_names)}), not "
                          f"of {sys.name!r} {list(sys.state_names)}. Fix: plan on {sys.name!r}.")
+
+
+def _bounds_key(bounds) -> tuple:
+    """``{name: (lo, hi)}`` as a sorted tuple (a cache key), each entry a pair."""
+    if bounds is not None and not isinstance(bounds, Mapping):
+        raise ModelError(f"bounds must be a mapping {{name: (lo, hi)}}; got "
+                         f"{type(bounds).__name__}. Fix: e.g. bounds={{'a': (-0.5, 0.5)}}.")
+    out = []
+    for k, v in dict(bounds or {}).items():
+        if isinstance(v, (str, bytes)) or not hasattr(v, "__len__") or len(v) != 2:
+            raise ModelError(f"bounds[{k!r}] must be a pair (lo, hi); got {v!r}. Fix: e.g. "
+                             f"bounds={{{k!r}: (-1.0, 1.0)}}.")
+        out.append((k, tuple(v)))
+    return tuple(sorted(out))
 
 
 def _uniform_step(times: np.ndarray) -> float:
@@ -198,7 +216,7 @@ class LQRTracker(CompiledLaw):
     def __init__(self, sys: System, reference, Q, R, *, dt: float, bounds=None, Qf=None,
                  frozen: bool = False, outputs=None, backend: str = "auto"):
         _check_reference(sys, reference)
-        key = tuple(sorted((k, tuple(v)) for k, v in dict(bounds or {}).items()))
+        key = _bounds_key(bounds)
         law, values = _law(sys, key, None if outputs is None else tuple(outputs))
         super().__init__(law, values, backend=backend, labels=("state", "ref"))
         self.system, self.trajectory = sys, reference

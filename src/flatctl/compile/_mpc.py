@@ -40,6 +40,7 @@ from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
+import sympy as sp
 
 from ..errors import CallError, CodegenError, InputError, ModelError
 from ..laws import COUNTERS, PredictiveLaw, predictive_law
@@ -189,6 +190,54 @@ def _finish(law: PredictiveLaw, qp: StageQP) -> ca.Function:
                        ["z", "ll", "lu", "m", "ok"], ["u", "m_next"])
 
 
+def _plant_params(sys: System, reference, params) -> tuple[float, ...]:
+    """The plant's parameter values: ``params`` (a mapping by name or a sequence in
+    ``sys.parameters`` order), else the reference's own; finite, one per parameter."""
+    names = sys.parameter_names
+    if params is None:
+        values = list(np.ravel(reference.params))
+    elif isinstance(params, Mapping):
+        unknown = sorted(set(map(str, params)) - set(names))
+        missing = [n for n in names if n not in params]
+        if unknown or missing:
+            raise ModelError(f"params must give exactly the parameters {list(names)} of "
+                             f"{sys.name!r}; unknown {unknown}, missing {missing}. Fix: "
+                             "params={name: value, ...} for each of them.")
+        values = [params[n] for n in names]
+    else:
+        values = list(np.ravel(np.asarray(params, dtype=object)))
+    out = []
+    for name, v in zip(names, values):
+        if isinstance(v, sp.Number) and v.is_real:
+            v = float(v)
+        if isinstance(v, bool) or not isinstance(v, (int, float, np.number)) \
+                or not math.isfinite(float(v)):
+            raise ModelError(f"params[{name!r}] must be a finite number; got {v!r}. Fix: "
+                             "give its value, e.g. 1.0.")
+        out.append(float(v))
+    if len(values) != len(names):
+        raise ModelError(f"params needs {len(names)} values {list(names)} of {sys.name!r}; "
+                         f"got {len(values)}. Fix: one value per parameter, in that order, "
+                         "or a mapping by name.")
+    return tuple(out)
+
+
+def _terminal(sys: System, terminal) -> np.ndarray:
+    """A fixed terminal weight: nx x nx, finite, symmetric positive semidefinite."""
+    n = sys.nstates
+    try:
+        P = np.array(terminal, dtype=float)
+    except (TypeError, ValueError):
+        raise ModelError(f"terminal must be an {n} x {n} matrix of numbers; got "
+                         f"{terminal!r:.60}.") from None
+    if P.shape != (n, n) or not np.all(np.isfinite(P)) \
+            or np.linalg.eigvalsh(0.5 * (P + P.T)).min() < -1e-12:
+        raise ModelError(f"terminal must be a finite positive semidefinite {n} x {n} matrix "
+                         f"(the weight of the last predicted state); got shape {P.shape}. "
+                         "Fix: e.g. terminal=Q, or leave it out (the TV-LQR cost-to-go).")
+    return P
+
+
 @functools.lru_cache(maxsize=16)
 def _native(step: ca.Function, stem: str):
     """The step function as C in a cached shared library, loaded as a CasADi external."""
@@ -236,10 +285,8 @@ class MPCTracker:
         self._law = predictive_law(sys, Q, R, N=N, dt=dt, bounds=bounds, outputs=outputs)
         self.system, self.trajectory, self.method = sys, reference, method
         self.dt, self.N = float(dt), int(N)
-        p = reference.params if params is None else np.asarray(params, dtype=float)
-        self.plant_params = tuple(float(v) for v in np.ravel(p))
-        self.terminal = None if terminal is None else np.array(
-            terminal, dtype=float).reshape(sys.nstates, sys.nstates)
+        self.plant_params = _plant_params(sys, reference, params)
+        self.terminal = None if terminal is None else _terminal(sys, terminal)
         self._solver = self._build_solver(iterations, 1 if method == "rti" else sqp_iterations)
         self._mx = self._solver.step_function()
         self._function, self._backend = self._compiled(backend)

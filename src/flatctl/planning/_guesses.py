@@ -85,5 +85,6 @@ def straight_line_guess(sys: System, N: int, x0: np.ndarray, xf: np.ndarray, tf:
             U[j] = np.diff(X[integrated[j]]) / h
         elif not (st is not None and st.speed == ("input", j)):
             lo, hi = lower[1][j, 0], upper[1][j, 0]
-            U[j] = 0.5 * (lo + hi) if np.isfinite(lo + hi) else 0.0
+            # the middle of a finite range, else 0 (lo + hi of an open range is -inf + inf)
+            U[j] = 0.5 * (lo + hi) if np.isfinite(lo) and np.isfinite(hi) else 0.0
     return np.clip(X, lower[0], upper[0]), np.clip(U, lower[1], upper[1])

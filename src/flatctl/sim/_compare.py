@@ -204,9 +204,18 @@ def compare_trackers(sys, reference, trackers: Mapping, noise_std=0.0,
     ModelError
         No trackers, trackers that disagree on dt, or one that does not fit ``sys``.
     """
-    if not trackers:
-        raise ModelError("compare_trackers needs at least one tracker: {name: controller or "
-                         "None}. Fix: e.g. {'open loop': None, 'lqr': lqr_tracker(...)}.")
+    if not isinstance(trackers, Mapping) or not trackers:
+        raise ModelError("compare_trackers needs at least one tracker, by name: {name: "
+                         f"controller or None}}; got {type(trackers).__name__}. Fix: e.g. "
+                         "{'open loop': None, 'lqr': lqr_tracker(...)}.")
+    if isinstance(seeds, (str, bytes)) or not hasattr(seeds, "__iter__") or any(
+            isinstance(s, bool) or not isinstance(s, (int, np.integer)) for s in seeds):
+        raise ModelError(f"seeds must be a sequence of integer seeds; got {seeds!r:.60}. Fix: "
+                         "e.g. seeds=(1, 2, 3) or seeds=range(1, 11).")
+    if isinstance(timing_repeats, bool) or not isinstance(timing_repeats, (int, np.integer)) \
+            or timing_repeats < 1:
+        raise ModelError(f"timing_repeats must be an integer >= 1 (passes over a run for the "
+                         f"step times); got {timing_repeats!r}. Fix: e.g. timing_repeats=3.")
     steps = {c.dt for c in trackers.values() if hasattr(c, "dt")}
     if len(steps) > 1:
         raise ModelError(f"The trackers were built for different sample times {sorted(steps)}. "

@@ -140,8 +140,11 @@ def parameter_values(sys, params) -> tuple[float, ...]:
                          "values. Fix: pass params={name: value, ...}.")
     if isinstance(params, Mapping):
         missing = [n for n in names if n not in params]
-        if missing:
-            raise ModelError(f"params misses {missing} of {sys.name!r}.")
+        unknown = sorted(str(k) for k in params if str(k) not in names)
+        if missing or unknown:
+            raise ModelError(f"params must give the parameters {list(names)} of {sys.name!r}; "
+                             f"missing {missing}, unknown {unknown}. Fix: params={{name: "
+                             "value}} for exactly those (a typo is never ignored).")
         # exact values (a ModelFile's params, sympy Rationals) become floats here
         params = [float(v) if isinstance(v, sp.Number) and v.is_real else params[n]
                   for n, v in ((n, params[n]) for n in names)]

@@ -216,6 +216,12 @@ def estimate_roa_sampled(controller, sys, box, n: int, *, V=None, tf: float, dt:
                                   for v in params.values()):
         raise InputError("estimate_roa_sampled takes one parameter set: params={name: "
                          "value}. Fix: sweep(...) for several, one estimate each.")
+    if isinstance(boundary_samples, bool) or not isinstance(boundary_samples,
+                                                            (int, np.integer)) \
+            or boundary_samples < 1:
+        raise InputError(f"boundary_samples must be an integer >= 1 (points on the box's "
+                         f"boundary that bound the level); got {boundary_samples!r}. Fix: "
+                         f"e.g. boundary_samples={BOUNDARY_SAMPLES}.")
     b = box_of(sys, box, center, periodic)
     starts = box_starts(sys, b, n, seed=seed)
     ds = sweep(sys, controller, starts=starts, tf=tf, dt=dt, params=params, seeds=[seed],

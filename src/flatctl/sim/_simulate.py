@@ -23,6 +23,7 @@ takes their transposes once, at the end.
 from __future__ import annotations
 
 import time
+import warnings
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -139,6 +140,22 @@ def run(plan: _Plan, x0, W, X=None, label: str = ""):
 
 
 # ---------------------------------------------------------------- public API
+def _warn_solver_fallbacks(controller, M: np.ndarray) -> None:
+    """A controller whose memory ends in the solver counters (an MPC) warns when a QP of
+    the run was not solved and the documented fallback input was applied."""
+    from ..laws import COUNTERS
+    names = tuple(getattr(getattr(controller, "law", None), "memory_names", ()) or ())
+    if names[-3:] != COUNTERS or not M.shape[0] or M.shape[1] < 3:
+        return
+    fails = int(M[-1, -2])
+    if fails > 0:
+        warnings.warn(f"{fails} of {M.shape[0] - 1} QPs of the MPC were not solved within its "
+                      "iterations; those steps applied the fallback (the previous plan's "
+                      "input, within the bounds), and state bounds may not hold there. Fix: "
+                      "more iterations= (mpc_tracker), a start nearer the reference, or "
+                      "looser bounds.", RuntimeWarning, stacklevel=3)
+
+
 def simulate(sys, controller, x0, *, tf: float, dt: float, reference=None,
              noise_std=0.0, seed: int | None = None, params=None, m0=None,
              backend: str = "auto", outputs=None) -> SimulationResult:
@@ -205,6 +222,10 @@ def simulate(sys, controller, x0, *, tf: float, dt: float, reference=None,
     plan = prepare(sys, controller, tf=tf, dt=dt, reference=reference, noise_std=noise_std,
                    params=params, m0=m0, backend=backend, outputs=outputs)
     x0 = _setup.vector(x0, sys.nstates, "x0", sys.state_names)
+    if seed is not None and not isinstance(seed, np.random.SeedSequence) and (
+            isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0):
+        raise ModelError(f"seed must be an integer >= 0 (or None, or a SeedSequence); got "
+                         f"{seed!r}. Fix: e.g. seed=1.")
     W = draw_noise(np.random.default_rng(seed), plan.noise, plan.n)
     X, M, U, seconds = run(plan, x0, W)
     sc = plan.scores(X)
@@ -218,6 +239,7 @@ def simulate(sys, controller, x0, *, tf: float, dt: float, reference=None,
         applied = np.empty_like(U)
         np.add(U[:-1], W, out=applied[:-1])
         applied[-1] = applied[-2]
+    _warn_solver_fallbacks(controller, M)
     # the one transposition: time-major rollout buffers -> python-control's (n, nt)
     return SimulationResult(
         sys.name, plan.label, plan.times, X.T, U.T, applied.T, sys.state_names,

@@ -83,6 +83,11 @@ def _values(name: str, value) -> list:
             raise InputError(f"params[{name!r}] must be finite numbers (or option words); got "
                              f"{v!r}.")
         out.append(float(v))
+    kinds = {isinstance(v, str) for v in out}
+    if len(kinds) > 1:
+        raise InputError(f"params[{name!r}] mixes words and numbers {seq!r:.80}: one swept "
+                         "name takes numbers (a gain, a limit) or option words (a method), "
+                         "not both. Fix: e.g. [0.4, 0.8] or ['rti', 'sqp'].")
     return out
 
 
@@ -120,6 +125,13 @@ def _split(sets, sys, factory):
         raise InputError(f"params names {unknown}, which are neither parameters of the "
                          f"controller ({sorted(known or ())}) nor of {sys.name!r} "
                          f"({sorted(plant)}). Fix: sweep those names.")
+    # words are options of a builder (an MPC's method); gains and plant values are numbers
+    words = sorted({k for s in sets for k, v in s.items() if isinstance(v, str)
+                    and (k in plant or not isinstance(factory, (RecipeFactory,
+                                                                CallableFactory)))})
+    if words:
+        raise InputError(f"params {words} take numbers here (gains, limits, plant values); "
+                         "got words. Fix: e.g. params={'k1': [0.4, 0.8]}.")
     out = []
     for s in sets:
         ctrl = {k: v for k, v in s.items() if k not in plant or (known and k in known)}
