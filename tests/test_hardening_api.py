@@ -178,3 +178,21 @@ def test_verify_c_refuses_malformed_options(tmp_path, kwargs, match):
     with pytest.raises(CodegenError, match=match):
         verify_c(tmp_path, "pose", **kwargs)
 
+
+
+@pytest.mark.parametrize("workers", [0, -1, 1.5, True])
+def test_a_sweep_refuses_a_bad_worker_count(workers):
+    with pytest.raises(InputError, match="workers must be an integer >= 1"):
+        sweep(fc.unicycle(), fc.PoseController().to_spec(), starts=[[-1, 0, 0]], tf=1.0,
+              dt=0.01, workers=workers)
+
+
+def test_parameter_values_must_keep_their_declared_sign(cart):
+    # b is declared positive: load_model refused b = -1 already; plan and simulate now too
+    model, traj = cart
+    with pytest.raises(ModelError, match=r"params\['b'\] = -1.0 contradicts the declaration "
+                                         "positive"):
+        simulate(model.system, None, [0, 0], tf=1.0, dt=0.1, reference=traj,
+                 params={"b": -1.0}, outputs=["p"])
+    with pytest.raises(ModelError, match="contradicts the declaration positive"):
+        fc.plan(model.system, [0, 0], [1, 0], tf=4.0, N=20, params={"b": 0.0})

@@ -17,7 +17,7 @@ import numpy as np
 import sympy as sp
 
 from ..errors import InputError, ModelError
-from ..symbolic import System, short
+from ..symbolic import System, check_parameter_sign, short
 from ._transcription import METHODS
 
 __all__ = ["OCPProblem", "check_boundary"]
@@ -107,8 +107,11 @@ def _check_params(sys: System, params) -> dict[str, float]:
         raise ModelError(f"params of {sys.name!r}: unknown {unknown}, missing {missing}; "
                          f"parameters {list(sys.parameter_names)}. Fix: params={{name: "
                          "value}} for each parameter.")
-    return {p: _finite(params[p], f"params[{p!r}]", "give a finite value")
-            for p in sys.parameter_names}
+    values = {p: _finite(params[p], f"params[{p!r}]", "give a finite value")
+              for p in sys.parameter_names}
+    for p, v in values.items():
+        check_parameter_sign(sys, p, v, f"params[{p!r}]")
+    return values
 
 
 def check_boundary(sys: System, value, which: str) -> np.ndarray:

@@ -18,7 +18,7 @@ import numpy as np
 import sympy as sp
 
 from ..errors import InputError, ModelError
-from ..symbolic import System
+from ..symbolic import System, check_parameter_sign
 
 __all__ = ["MAX_RESULT_BYTES", "MAX_STEPS", "check_controller", "check_result_bytes",
            "check_system", "initial_memory", "noise_levels", "open_loop_inputs",
@@ -148,7 +148,10 @@ def parameter_values(sys, params) -> tuple[float, ...]:
         # exact values (a ModelFile's params, sympy Rationals) become floats here
         params = [float(v) if isinstance(v, sp.Number) and v.is_real else params[n]
                   for n, v in ((n, params[n]) for n in names)]
-    return tuple(vector(params if params is not None else [], len(names), "params", names))
+    values = tuple(vector(params if params is not None else [], len(names), "params", names))
+    for name, v in zip(names, values):
+        check_parameter_sign(sys, name, v, f"params[{name!r}]")
+    return values
 
 
 def check_system(sys) -> None:

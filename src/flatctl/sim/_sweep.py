@@ -276,6 +276,10 @@ def sweep(sys, controller, *, starts, tf: float, dt: float, params=None, seeds=1
     ([True, True], 2)
     """
     wall = time.perf_counter()
+    if workers is not None and (isinstance(workers, bool)
+                                or not isinstance(workers, (int, np.integer)) or workers < 1):
+        raise InputError(f"workers must be an integer >= 1 (or None: one per core); got "
+                         f"{workers!r}. Fix: e.g. workers=2.")
     factory = _factory(controller, backend)
     start_set = starts if isinstance(starts, StartSet) else \
         StartSet(np.asarray(starts, dtype=float), sys.state_names)

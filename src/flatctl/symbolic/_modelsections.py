@@ -30,7 +30,7 @@ import sympy as sp
 
 from ..errors import ModelError
 from ._expression import _show
-from ._system import System
+from ._system import System, check_parameter_sign
 
 __all__ = ["MAX_PLAN_INTERVALS", "PLAN_KEYS", "PlanSpec", "check_parameter_values",
            "read_plan", "split_parameters"]
@@ -118,13 +118,7 @@ def check_parameter_values(system: System, assumptions, values: Mapping[str, obj
             raise _unknown_parameter(system, str(name), where)
         key = f"{where}.{name}" if where.endswith("]") else f"{where} {name}"
         number = _exact_number(value, key)
-        sym = by_name[name]
-        if (sym.is_positive and not number > 0) or (sym.is_nonnegative and number < 0):
-            sign = "positive" if sym.is_positive else "nonnegative"
-            raise ModelError(f"{key} = {number} contradicts the declaration "
-                             f"{sign} = [{name!r}, ...] of {system.name!r}. Fix: give a "
-                             f"{'positive' if sign == 'positive' else 'nonnegative'} value "
-                             "or correct the declaration.")
+        check_parameter_sign(system, str(name), number, key)
         exact[name] = number
     substitution = {by_name[n]: v for n, v in exact.items()}
     for i, rel in enumerate(assumptions or ()):

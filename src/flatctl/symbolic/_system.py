@@ -32,7 +32,7 @@ from ._display import short
 from ._identifiers import symbol_name_problem, system_name_problem
 from ._units import Units, check_units
 
-__all__ = ["System", "Law"]
+__all__ = ["System", "Law", "check_parameter_sign"]
 
 #: A law as flatctl stores it: input symbol -> expression in states and parameters.
 Law = Mapping[sp.Symbol, sp.Expr]
@@ -448,3 +448,16 @@ class System:
                  f"{list(self.input_names)}, parameters {list(self.parameter_names)}"]
         lines += [f"  d{s.name}/dt = {e}" for s, e in zip(self.states, self.f)]
         return "\n".join(lines)
+
+
+def check_parameter_sign(system: System, name: str, value, where: str) -> None:
+    """Raise ModelError when ``value`` breaks the sign ``name`` is declared with
+    (``positive``: > 0, ``nonnegative``: >= 0) in ``system``; ``where`` names the value."""
+    sym = next((p for p in system.parameters if p.name == name), None)
+    if sym is None or not (sym.is_positive or sym.is_nonnegative):
+        return
+    if (sym.is_positive and not value > 0) or (sym.is_nonnegative and value < 0):
+        sign = "positive" if sym.is_positive else "nonnegative"
+        raise ModelError(f"{where} = {value} contradicts the declaration {sign} = "
+                         f"[{name!r}, ...] of {system.name!r}. Fix: give a {sign} value "
+                         "or correct the declaration.")
