@@ -254,6 +254,24 @@ def dompc(loop, rows) -> dict | None:
             "p99_us": float(np.percentile(ms, 99) * 1e3), "rms": out["rms"]}
 
 
+def paired_ratios(loop, rows, ours, ipopt, rounds: int) -> list[dict]:
+    """The ratios measured in pairs, so that the host's load (which swings by 1.5x here
+    from minute to minute) weighs on both sides alike: each round times one flatctl pass,
+    then IPOPT and do-mpc, then flatctl again; a ratio is the baseline's median over the
+    mean of the two flatctl medians around it."""
+    out = []
+    for _ in range(rounds):
+        before = float(np.median(loop.run(ours, 1)[0])) * 1e6
+        t_ipopt = float(np.median(loop.run(ipopt, 1)[0])) * 1e6
+        dm = dompc(loop, rows)
+        after = float(np.median(loop.run(ours, 1)[0])) * 1e6
+        ours_us = 0.5 * (before + after)
+        out.append({"flatctl_us": ours_us, "vs_ipopt": t_ipopt / ours_us,
+                    "vs_dompc": dm["median_us"] / ours_us if dm and "median_us" in dm
+                    else float("nan")})
+    return out
+
+
 # ---------------------------------------------------------------- the rest
 def rti_vs_sqp(sys, traj, rows) -> float:
     rti = mpc_tracker(sys, traj, Q, R, N=N, dt=DT, bounds=BOUNDS)
@@ -296,6 +314,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=3, help="passes over the loop per timing")
     ap.add_argument("--json", default=None, help="also write the figures to this file")
+    ap.add_argument("--rounds", type=int, default=3,
+                    help="paired rounds for the ratios: flatctl, IPOPT, do-mpc, flatctl again")
     args = ap.parse_args()
     sys_, traj = fc.extended_unicycle(), fc.course_reference()
     start = time.perf_counter()
@@ -346,6 +366,9 @@ def main() -> None:
         fig["qrqp_rti_c"] = stats(loop.run(Stepper(ca.external("qrqp_rti", str(lib)), rows,
                                                    cold), args.repeats)[0])
     fig["dompc"] = dompc(loop, rows)
+    fig["paired"] = paired_ratios(loop, rows, Ours(), WarmNLP(ipopt, lbw, ubw, rows, cold),
+                                  args.rounds) if fig["dompc"] and \
+        "median_us" in fig["dompc"] else []
     fig["rti_vs_sqp_max"] = rti_vs_sqp(sys_, traj, rows)
     lqr = lqr_tracker(sys_, traj, Q, R, dt=DT, bounds=BOUNDS)
     cmp = compare_trackers(sys_, traj, {
@@ -418,6 +441,16 @@ def report(fig: dict) -> None:
     if dm and "median_us" in dm:
         checks.insert(4, (">= 100x faster than do-mpc", dm["median_us"] / py["median_us"],
                           dm["median_us"] / py["median_us"] >= G["vs_dompc"]))
+    if fig.get("paired"):
+        pr = fig["paired"]
+        print("\npaired rounds (flatctl us / x IPOPT / x do-mpc): " + "; ".join(
+            f"{r['flatctl_us']:.1f} / {r['vs_ipopt']:.1f} / {r['vs_dompc']:.1f}" for r in pr))
+        for key, goal, label in (("vs_dompc", G["vs_dompc"], ">= 100x do-mpc"),
+                                 ("vs_ipopt", G["vs_ipopt"], ">= 20x warm IPOPT")):
+            med = float(np.median([r[key] for r in pr]))
+            low = min(r[key] for r in pr)
+            checks.append((f"paired, median of {len(pr)} rounds: {label}", med, med >= goal))
+            checks.append((f"paired, worst of {len(pr)} rounds: {label}", low, low >= goal))
     print("\ngoal                                                  measured   status")
     for label, value, ok in checks:
         print(f"  {label:<50} {value:>10.4g}   {'met' if ok else 'NOT met'}")
