@@ -17,7 +17,8 @@ draws) and is timed per step, solver call only:
 
 Also: RTI against converged SQP along the reference, the tracking RMS of every tracker
 (``compare_trackers``), TV-LQR gains for 181 and 1 812 points against python-control's
-``dlqr`` per point. Usage: ``python benchmarks/bench_mpc.py [--repeats K]`` (2-4 min).
+``dlqr`` per point; the ratios again in paired rounds (``--rounds``). Usage: ``python
+benchmarks/bench_mpc.py [--repeats K] [--rounds K]`` (3-5 min).
 """
 
 from __future__ import annotations
