@@ -196,3 +196,14 @@ def test_parameter_values_must_keep_their_declared_sign(cart):
                  params={"b": -1.0}, outputs=["p"])
     with pytest.raises(ModelError, match="contradicts the declaration positive"):
         fc.plan(model.system, [0, 0], [1, 0], tf=4.0, N=20, params={"b": 0.0})
+
+
+def test_weights_and_sample_times_refuse_text(course, lqr):
+    sys_, traj = course
+    with pytest.raises(ModelError, match="Q must be numbers"):
+        fc.lqr_tracker(sys_, traj, "10", R, dt=0.1)
+    for times, match in [(["a"], "sample times in seconds"), ([math.nan], "finite sample"),
+                         ([0.5], "at least two equally spaced")]:
+        with pytest.raises(InputError, match=match):
+            lqr.reference_rows(None, times)
+    assert lqr.reference_rows(None, [0.0]).shape[0] == 1    # the design grid's first sample

@@ -104,9 +104,16 @@ def _bounds_key(bounds) -> tuple:
 
 
 def _uniform_step(times: np.ndarray) -> float:
-    times = np.asarray(times, dtype=float)
+    try:
+        times = np.asarray(times, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(f"times must be sample times in seconds; got {times!r:.60}.") from None
     if times.ndim != 1 or times.size < 2:
-        raise InputError(f"times must be at least two sample times; got shape {times.shape}.")
+        raise InputError(f"times must be at least two equally spaced sample times (the gains "
+                         f"of a grid); got shape {times.shape}. Fix: e.g. "
+                         "numpy.arange(0, tf, dt).")
+    if not np.all(np.isfinite(times)):
+        raise InputError(f"times must be finite; got {times[~np.isfinite(times)][:3]}.")
     steps = np.diff(times)
     h = float(steps.mean())
     if not (h > 0 and np.allclose(steps, h, rtol=1e-9, atol=1e-12)):
@@ -242,7 +249,14 @@ class LQRTracker(CompiledLaw):
         gains of that grid (``reference`` None: the tracker's own; the gains of another
         grid or reference are computed once and cached)."""
         reference = self.trajectory if reference is None else reference
-        times = np.asarray(times, dtype=float)
+        try:
+            times = np.asarray(times, dtype=float)
+        except (TypeError, ValueError):
+            raise InputError(f"times must be sample times in seconds; got {times!r:.60}. "
+                             "Fix: e.g. numpy.arange(0, tf, dt).") from None
+        if times.ndim != 1 or times.size == 0 or not np.all(np.isfinite(times)):
+            raise InputError(f"times must be a 1-D array of finite sample times; got "
+                             f"{times!r:.60}. Fix: e.g. numpy.arange(0, tf, dt).")
         key = (id(reference), times.size, float(times[0]), float(times[-1]))
         hit = self._rows_cache.get(key)
         if hit is not None and hit[0] is reference:

@@ -46,6 +46,9 @@ COUNTERS = ("status", "fails", "clips")
 
 def _weight(value, n: int, what: str) -> np.ndarray:
     """A symmetric positive (semi)definite n x n weight from a matrix or a diagonal."""
+    if isinstance(value, (str, bytes, bool)):
+        raise ModelError(f"{what} must be numbers (a matrix or its diagonal); got "
+                         f"{value!r:.80}. Fix: e.g. {what}=[{', '.join(['1'] * n)}].")
     try:
         arr = np.array(value, dtype=float)
     except (TypeError, ValueError):
