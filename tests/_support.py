@@ -273,3 +273,24 @@ m = "kg"
 """
 #: Values of the polar arm's parameters: a light link, a 0.5 kg carriage, the PD gains.
 POLAR_ARM_PARAMS = {"J0": 0.05, "m": 0.5, "kphi": 1.0, "kr": 2.0, "dphi": 0.6, "dr": 1.5}
+
+
+def break_command(monkeypatch, command: str, message: str) -> None:
+    """Make ``flatctl COMMAND`` raise ``RuntimeError(message)`` (a stand-in for a defect),
+    through the CLI's own parser factory."""
+    import argparse
+
+    import flatctl.cli._main as cli_main
+
+    def broken(args):
+        raise RuntimeError(message)
+
+    real = cli_main.build_parser
+
+    def patched():
+        parser = real()
+        action = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+        action.choices[command].set_defaults(func=broken)
+        return parser
+
+    monkeypatch.setattr(cli_main, "build_parser", patched)

@@ -18,7 +18,7 @@ from flatctl.cli import _main as cli_main
 from flatctl.cli._edges import cli_spelling, os_error_message
 from flatctl.sim import MAX_RESULT_BYTES, monte_carlo_bytes
 
-from _support import EXAMPLES
+from _support import EXAMPLES, break_command
 
 HOVER = str(EXAMPLES / "hovercraft.toml")
 
@@ -278,17 +278,7 @@ def test_the_demo_lists_its_c_files_in_their_folder():
 def test_an_unexpected_exception_is_one_line_and_exit_1(capsys, monkeypatch):
     # a defect of flatctl's (here: a command that raises RuntimeError) is one line naming
     # it, exit 1; FLATCTL_DEBUG=1 lets the traceback through for the bug report
-    def broken(args):
-        raise RuntimeError("boom\nsecond line")
-
-    real = cli_main.build_parser
-
-    def patched():
-        parser = real()
-        _subparsers(parser)["gains"].set_defaults(func=broken)
-        return parser
-
-    monkeypatch.setattr(cli_main, "build_parser", patched)
+    break_command(monkeypatch, "gains", "boom\nsecond line")
     monkeypatch.delenv("FLATCTL_DEBUG", raising=False)
     status, out, err = run(capsys, "gains", "--poles", "-1,-2")
     assert status == 1 and out == ""

@@ -31,7 +31,7 @@ from hypothesis import strategies as st
 
 from flatctl.cli import build_parser, main
 
-from _support import EXAMPLES
+from _support import EXAMPLES, break_command
 
 CI_EXAMPLES = 60
 THOROUGH_EXAMPLES = 440
@@ -203,19 +203,6 @@ def test_the_fuzz_reaches_every_subcommand_and_option():
 
 def test_the_guard_would_notice_a_traceback(tmp_path_factory, monkeypatch):
     # a command that raises an unexpected exception fails the check
-    import flatctl.cli._main as cli_main
-
-    def broken(args):
-        raise RuntimeError("boom")
-
-    real = cli_main.build_parser
-
-    def patched():
-        parser = real()
-        action = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
-        action.choices["gains"].set_defaults(func=broken)
-        return parser
-
-    monkeypatch.setattr(cli_main, "build_parser", patched)
+    break_command(monkeypatch, "gains", "boom")
     with pytest.raises(pytest.fail.Exception, match="RuntimeError: boom"):
         _check(["gains", "--poles", "-1,-2"], tmp_path_factory)

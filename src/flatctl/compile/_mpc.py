@@ -40,11 +40,10 @@ from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
-import sympy as sp
 
 from ..errors import CallError, CodegenError, InputError, ModelError
 from ..laws import COUNTERS, PredictiveLaw, predictive_law
-from ..symbolic import System
+from ..symbolic import System, plain_number
 from . import _build as cbuild
 from ._integrators import rk4_function
 from ._lqr import _check_reference, _uniform_step, discrete_jacobians
@@ -208,8 +207,7 @@ def _plant_params(sys: System, reference, params) -> tuple[float, ...]:
         values = list(np.ravel(np.asarray(params, dtype=object)))
     out = []
     for name, v in zip(names, values):
-        if isinstance(v, sp.Number) and v.is_real:
-            v = float(v)
+        v = plain_number(v)
         if isinstance(v, bool) or not isinstance(v, (int, float, np.number)) \
                 or not math.isfinite(float(v)):
             raise ModelError(f"params[{name!r}] must be a finite number; got {v!r}. Fix: "

@@ -14,10 +14,9 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
-import sympy as sp
 
 from ..errors import InputError, ModelError
-from ..symbolic import System, check_parameter_sign, short
+from ..symbolic import System, check_parameter_sign, plain_number, short
 from ._transcription import METHODS
 
 __all__ = ["OCPProblem", "check_boundary"]
@@ -25,8 +24,7 @@ __all__ = ["OCPProblem", "check_boundary"]
 
 # ---------------------------------------------------------------- validation
 def _number(value, what: str) -> float:
-    if isinstance(value, sp.Number) and value.is_real:   # ModelFile.params gives these
-        return float(value)
+    value = plain_number(value)   # ModelFile.params gives exact values
     if isinstance(value, bool) or not isinstance(value, (int, float, np.number)):
         raise InputError(
             f"{what} must be a number; got {type(value).__name__} {value!r}. Fix: give a "

@@ -15,10 +15,9 @@ import math
 from collections.abc import Mapping
 
 import numpy as np
-import sympy as sp
 
 from ..errors import InputError, ModelError
-from ..symbolic import System, check_parameter_sign
+from ..symbolic import System, check_parameter_sign, plain_number
 
 __all__ = ["MAX_RESULT_BYTES", "MAX_STEPS", "check_controller", "check_result_bytes",
            "check_system", "initial_memory", "noise_levels", "open_loop_inputs",
@@ -146,8 +145,7 @@ def parameter_values(sys, params) -> tuple[float, ...]:
                              f"missing {missing}, unknown {unknown}. Fix: params={{name: "
                              "value}} for exactly those (a typo is never ignored).")
         # exact values (a ModelFile's params, sympy Rationals) become floats here
-        params = [float(v) if isinstance(v, sp.Number) and v.is_real else params[n]
-                  for n, v in ((n, params[n]) for n in names)]
+        params = [plain_number(params[n]) for n in names]
     values = tuple(vector(params if params is not None else [], len(names), "params", names))
     for name, v in zip(names, values):
         check_parameter_sign(sys, name, v, f"params[{name!r}]")

@@ -28,7 +28,7 @@ from ._modelfile import ModelFile, load_model, loads_model
 from ._modelsections import MAX_PLAN_INTERVALS, PlanSpec
 from ._models import BUILTIN_MODELS, builtin, extended_unicycle, unicycle
 from ._structure import PlanarStructure, integrator_inputs, integrator_states, planar_structure
-from ._system import Law, System, check_parameter_sign, key_name
+from ._system import Law, System, check_parameter_sign, key_name, plain_number
 from ._units import MAX_UNIT_LENGTH, Units, unit_problem
 from ._values import as_sympy
 from ._vocabulary import (
@@ -61,6 +61,7 @@ __all__ = [
     "PlanarStructure",
     "System",
     "check_parameter_sign",
+    "plain_number",
     "Units",
     "as_sympy",
     "builtin",

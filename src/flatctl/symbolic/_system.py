@@ -32,7 +32,7 @@ from ._display import short
 from ._identifiers import symbol_name_problem, system_name_problem
 from ._units import Units, check_units
 
-__all__ = ["System", "Law", "check_parameter_sign"]
+__all__ = ["System", "Law", "check_parameter_sign", "plain_number"]
 
 #: A law as flatctl stores it: input symbol -> expression in states and parameters.
 Law = Mapping[sp.Symbol, sp.Expr]
@@ -461,3 +461,9 @@ def check_parameter_sign(system: System, name: str, value, where: str) -> None:
         raise ModelError(f"{where} = {value} contradicts the declaration {sign} = "
                          f"[{name!r}, ...] of {system.name!r}. Fix: give a {sign} value "
                          "or correct the declaration.")
+
+
+def plain_number(value):
+    """``value`` as a float when it is a real sympy number (a model file's exact values,
+    ``ModelFile.params``), else unchanged (the caller checks it as it checks any input)."""
+    return float(value) if isinstance(value, sp.Number) and value.is_real else value
