@@ -204,8 +204,10 @@ int main(void) {
 """
 
 
-def c_loop(mpc, X, rows, passes: int = 20) -> dict:
-    """The generated C replaying the loop's states (its own warm start), -O2."""
+def c_loop(mpc, X, rows, passes: int = 20, builds=(("O2", ["-O2"]),
+                                                   ("O3_native", ["-O3", "-march=native"]))
+           ) -> dict:
+    """The generated C replaying the loop's states (its own warm start), per build."""
     cc = find_compiler()
     if cc is None:
         return {}
@@ -217,7 +219,7 @@ def c_loop(mpc, X, rows, passes: int = 20) -> dict:
         Path(tmp, "loop_data.h").write_text(f"#define STEPS {len(X)}\n#define PASSES {passes}\n"
                                             + arr("XS", X) + arr("RS", rows[:len(X)]))
         Path(tmp, "loop.c").write_text(C_LOOP)
-        for label, flags in (("O2", ["-O2"]), ("O3_native", ["-O3", "-march=native"])):
+        for label, flags in builds:
             exe = Path(tmp, f"loop_{label}")
             subprocess.run([cc, "-std=c99", *flags, "-I", tmp, "-o", str(exe),
                             str(Path(tmp, "loop.c")), str(Path(tmp, "mpc.c")), "-lm"], check=True)
@@ -348,6 +350,10 @@ def main() -> None:
             return np.asarray(u).ravel()
     fig["flatctl_vm"] = stats(loop.run(OursVM(), 1)[0])
     fig["flatctl_c_loop"] = c_loop(mpc, X, rows)
+    fixed = mpc_tracker(sys_, traj, Q, R, N=N, dt=DT, bounds=BOUNDS, early_exit=False)
+    fig["flatctl_c_loop"].update({f"fixed {fixed.solver.iterations} iterations, {k}": v
+                                  for k, v in c_loop(fixed, X, rows, builds=(
+                                      ("O2", ["-O2"]),)).items()})
     nlp, lbw, ubw = shooting_nlp(sys_)
     ipopt = ca.nlpsol("bench_ipopt", "ipopt", nlp, {
         "print_time": False, "ipopt": {"print_level": 0, "sb": "yes",
@@ -436,9 +442,13 @@ def report(fig: dict) -> None:
          g["181"]["median_ms"] <= G["gains_181_ms"]),
         ("TV-LQR gains, 1812 points <= 50 ms", g["1812"]["median_ms"],
          g["1812"]["median_ms"] <= G["gains_1812_ms"]),
-        ("stretch: own QP in C <= 25 us", c.get("median_us", float("nan")),
+        ("stretch: own QP in C <= 25 us (early exit)", c.get("median_us", float("nan")),
          c.get("median_us", 1e9) <= G["stretch_c_us"]),
     ]
+    fixed = next((v for k, v in fig["flatctl_c_loop"].items() if k.startswith("fixed")), None)
+    if fixed:
+        checks.append(("stretch: own QP in C <= 25 us (fixed count)", fixed["median_us"],
+                       fixed["median_us"] <= G["stretch_c_us"]))
     if dm and "median_us" in dm:
         checks.insert(4, (">= 100x faster than do-mpc", dm["median_us"] / py["median_us"],
                           dm["median_us"] / py["median_us"] >= G["vs_dompc"]))

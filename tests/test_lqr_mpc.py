@@ -25,6 +25,7 @@ from flatctl.compile import (
     riccati_gains,
     tv_lqr_gains,
 )
+from flatctl.compile._mpc import EXIT_MU, MU_TOL, RES_TOL
 from flatctl.errors import InputError, ModelError
 from flatctl.planning import plan
 from flatctl.sim import compare_trackers, simulate
@@ -197,6 +198,58 @@ def test_rti_iterated_converges_to_the_sqp_solution(eu, course):
     assert worst < 1e-3
 
 
+def _qp_iterations(mpc, x, row, m):
+    """(u, m_next, iterations run, residual after the first) of one RTI step, from the
+    solver's pieces: the loop of MPCSolver.step_function, in Python."""
+    S, n = mpc.solver, mpc.solver.sizes
+    nz, nl, nh = n["nz"], n["nl"], n["nh"]
+    z, ll, lu = m[:nz], m[nz:nz + nl], m[nz + nl:nz + nl + nh]
+    d = S.linearize(z, x, row)
+    z, ll, lu = S.start(z, ll, lu)
+    for k in range(1, S.iterations + 1):
+        z, ll, lu, mu, res = S.iteration(z, ll, lu, d)
+        if k == 1:
+            first = float(res)
+        if float(mu) <= EXIT_MU and float(res) <= RES_TOL:
+            break
+    ok = float(mu) <= MU_TOL and float(res) <= RES_TOL
+    u, m_next = S.finish(z, ll, lu, m, float(ok))
+    return np.asarray(u).ravel(), np.asarray(m_next).ravel(), k, first
+
+
+def test_the_early_exit_stops_solved_qps_and_equals_the_fixed_count(eu, course):
+    early = mpc_tracker(eu, course, Q, R, N=20, dt=DT, bounds=BOUNDS, backend="vm")
+    fixed = mpc_tracker(eu, course, Q, R, N=20, dt=DT, bounds=BOUNDS, backend="vm",
+                        early_exit=False)
+    assert early.params["exit_mu"] == EXIT_MU and fixed.params["exit_mu"] == 0.0
+    assert "at most 10" in repr(early) and "at most" not in repr(fixed)
+    rows = early.reference_rows(None, np.arange(60) * DT)
+    step = fc.compile.rk4_function(eu)
+    noise = np.random.default_rng(2).normal(scale=NOISE, size=(60, 2))
+    x, m, counts, firsts, worst = course.states[:, 0], early.initial_memory(rows[0]), [], [], 0.0
+    for k in range(rows.shape[0]):
+        early.reset(m)
+        fixed.reset(m)
+        u, m_next, its, first = _qp_iterations(early, x, rows[k], m)
+        # the composed step (CasADi's conditional) runs the same iterations as the loop
+        assert np.abs(early.step(x, rows[k], DT) - u).max() <= 1e-12
+        assert np.abs(early.memory - m_next).max() <= 1e-9
+        worst = max(worst, float(np.abs(fixed.step(x, rows[k], DT) - u).max()))
+        counts.append(its)
+        firsts.append(first)
+        m = m_next
+        x = np.asarray(step(x, u + noise[k], [], DT)).ravel()
+    assert early.counters["fails"] == 0 and fixed.counters["fails"] == 0
+    # solved QPs: stopping at mu <= 1e-7 instead of running all 10 (mu ~ 1e-8) moves a
+    # weakly active input by ~mu / multiplier (8e-5 here): well within the issue's 1e-3
+    # between RTI and converged SQP, and three orders below the input noise (0.45)
+    assert 0.0 < worst < 1e-3
+    # warm-started, a QP is solved in a few iterations (3 at most steps here), and the
+    # first one takes the full step that ends the warm start's dynamics residual
+    assert np.median(counts) <= 4 and max(counts) < 10
+    assert np.mean(np.array(firsts) <= RES_TOL) > 0.9
+
+
 def test_bounds_hold_under_noise_and_tracking_matches_the_issue(eu, course):
     mpc = mpc_tracker(eu, course, Q, R, N=20, dt=DT, bounds=BOUNDS, backend="vm")
     lqr = lqr_tracker(eu, course, Q, R, dt=DT, bounds=BOUNDS)
@@ -275,10 +328,11 @@ def test_lqr_c_equals_python(eu, course, tmp_path):
 
 
 @needs_cc
-def test_mpc_c_equals_python_and_its_selftest_passes(pendulum, tmp_path):
+@pytest.mark.parametrize("early_exit", [True, False])
+def test_mpc_c_equals_python_and_its_selftest_passes(pendulum, tmp_path, early_exit):
     sys, traj, _ = pendulum
     mpc = mpc_tracker(sys, traj, [10, 1], [0.1], N=10, dt=0.05, bounds={"tau": (-4, 4)},
-                      backend="vm")
+                      backend="vm", early_exit=early_exit)
     out = generate_c(mpc, tmp_path, "pend_mpc")
     assert out.entry_points == ("pend_mpc_step",)
     report = verify_c(tmp_path, "pend_mpc", controller=mpc, n_random=120)
@@ -292,6 +346,8 @@ def test_mpc_c_equals_python_and_its_selftest_passes(pendulum, tmp_path):
     assert done.returncode == 0, done.stdout
     header = (tmp_path / "pend_mpc.h").read_text()
     assert "PEND_MPC_ERR_SOLVER 7" in header and "pend_mpc_init_from_ref" in header
+    assert ("PEND_MPC_EXIT_MU 1e-07" in header) == early_exit
+    assert ("break;" in (tmp_path / "pend_mpc.c").read_text()) == early_exit
     with pytest.raises(fc.CodegenError, match="double"):
         generate_c(mpc, tmp_path, "pend_f", precision="float")
 

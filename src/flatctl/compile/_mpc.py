@@ -9,8 +9,10 @@ One step of :class:`MPCTracker` (the problem is :class:`flatctl.laws.PredictiveL
    c_j = F(x_bar_j, u_bar_j) - A_j x_bar_j - B_j u_bar_j; the cost is already quadratic, so
    Gauss-Newton's Hessian is exact: Q, R and the terminal P of the reference row;
 2. **solve the QP** by :class:`flatctl.compile._riccati.StageQP`: an interior start from
-   the warm primal and dual (:meth:`~flatctl.compile._riccati.StageQP.start`), then a
-   fixed number of Riccati-based Mehrotra iterations, then the largest dynamics residual;
+   the warm primal and dual (:meth:`~flatctl.compile._riccati.StageQP.start`), then at
+   most ``iterations`` Riccati-based Mehrotra iterations, each returning the iterate's
+   complementarity mu and largest dynamics residual; the QP stops early once mu <=
+   :data:`EXIT_MU` and the residual <= :data:`RES_TOL` (``early_exit=False``: never);
 3. ``method="rti"`` stops there (the real-time iteration: one QP per step);
    ``method="sqp"`` repeats 1-2 ``sqp_iterations`` times at the new iterate (full steps,
    the SQP solution when it has converged);
@@ -23,7 +25,7 @@ One step of :class:`MPCTracker` (the problem is :class:`flatctl.laws.PredictiveL
    one step with the counters ``status`` (0 solved, 1 fallback), ``fails``, ``clips``.
 
 The composed step ``(x, r, m, dt) -> (u, m_next)`` is one CasADi Function (MX calling the
-SX pieces, the iteration a fixed number of times); the Python path runs it as C, built
+SX pieces; the iterations after the first behind a CasADi conditional, a branch in C); the Python path runs it as C, built
 like every compiled law (:func:`flatctl.compile.casadi_source`,
 :func:`flatctl.compile.build_shared`, a CasADi ``external`` behind a ``FunctionBuffer``)
 -- or in CasADi's VM without a compiler. :func:`flatctl.codegen.generate_c` writes the same
@@ -49,7 +51,7 @@ from ._integrators import rk4_function
 from ._lqr import _check_reference, _uniform_step, discrete_jacobians
 from ._riccati import StageQP, riccati_gains
 
-__all__ = ["ITERATIONS", "METHODS", "MU_TOL", "RES_TOL", "SQP_ITERATIONS", "MPCSolver",
+__all__ = ["EXIT_MU", "ITERATIONS", "METHODS", "MU_TOL", "RES_TOL", "SQP_ITERATIONS", "MPCSolver",
            "MPCTracker", "mpc_tracker"]
 
 #: Interior-point iterations per QP (each one Riccati factorization and two solves).
@@ -60,6 +62,9 @@ SQP_ITERATIONS = 8
 MU_TOL = 1e-6
 #: ... and the linearized dynamics hold within this (their largest violation).
 RES_TOL = 1e-6
+#: A QP stops iterating once its complementarity is at most this (ten times below
+#: MU_TOL, so a QP that stops is solved with a margin) and its residual at most RES_TOL.
+EXIT_MU = 1e-7
 #: The interior start: bounded entries at least this fraction of their gap inside ...
 START_MARGIN = 1e-3
 #: ... and multipliers at least START_MU over their slack.
@@ -83,9 +88,10 @@ class MPCSolver:
     """The SX pieces of one MPC step (see the module) and how they are composed.
 
     ``linearize(z_bar, x, r) -> d``, ``start(z, ll, lu) -> (z, ll, lu)``,
-    ``iteration(z, ll, lu, d) -> (z, ll, lu, mu)``, ``residual(z, d) -> res``,
-    ``finish(z, ll, lu, m, ok) -> (u, m_next)``; ``iterations`` interior-point iterations
-    per QP, ``outer`` QPs per step (1 for RTI).
+    ``iteration(z, ll, lu, d) -> (z, ll, lu, mu, res)``, ``residual(z, d) -> res``,
+    ``finish(z, ll, lu, m, ok) -> (u, m_next)``; at most ``iterations`` interior-point
+    iterations per QP (exactly that many when ``exit_mu`` is None), ``outer`` QPs per
+    step (1 for RTI).
     """
 
     law: PredictiveLaw
@@ -97,6 +103,7 @@ class MPCSolver:
     finish: ca.Function
     iterations: int
     outer: int
+    exit_mu: float | None = EXIT_MU
 
     @property
     def sizes(self) -> dict[str, int]:
@@ -104,21 +111,43 @@ class MPCSolver:
         return {"nx": law.nx, "nu": law.nu, "nr": len(law.reference), "nm": len(law.memory),
                 "nz": law.nz, "nl": int(il.size), "nh": int(ih.size), "nd": self.qp.nd}
 
+    def guarded_iteration(self) -> ca.Function:
+        """``(done, z, ll, lu, mu, res, d) -> (z, ll, lu, mu, res)``: the iteration when
+        ``done`` is 0, the iterate unchanged when 1 (a CasADi conditional: in C a branch,
+        so a converged QP costs nothing more)."""
+        n = self.sizes
+        z, ll, lu = (ca.MX.sym(k, n[s]) for k, s in (("z", "nz"), ("ll", "nl"), ("lu", "nh")))
+        mu, res, d = ca.MX.sym("mu"), ca.MX.sym("res"), ca.MX.sym("d", n["nd"])
+        args = [z, ll, lu, mu, res, d]
+        run = ca.Function("flatctl_ipm_run", args, self.iteration(z, ll, lu, d))
+        keep = ca.Function("flatctl_ipm_keep", args, [z, ll, lu, mu, res])
+        return ca.Function.conditional("flatctl_ipm_guarded", [run], keep)
+
     def step_function(self, name: str = "flatctl_mpc_step") -> ca.Function:
         """``(x, r, m, dt) -> (u, m_next)`` as one MX Function (dt is checked, not used:
-        the model's step is the tracker's dt)."""
+        the model's step is the tracker's dt).
+
+        Each QP runs at most ``iterations`` interior-point iterations; with ``exit_mu``
+        set, it stops after the first iterate whose complementarity is at most
+        ``exit_mu`` and whose dynamics residual is at most :data:`RES_TOL` (the C of
+        :func:`flatctl.codegen.generate_c` breaks out of its loop on the same test)."""
         n = self.sizes
         x, r = ca.MX.sym("x", n["nx"]), ca.MX.sym("r", n["nr"])
         m, dt = ca.MX.sym("m", n["nm"]), ca.MX.sym("dt")
         z = m[:n["nz"]]
         ll, lu = m[n["nz"]:n["nz"] + n["nl"]], m[n["nz"] + n["nl"]:n["nz"] + n["nl"] + n["nh"]]
         mu = res = ca.MX(0)
+        guarded = self.guarded_iteration() if self.exit_mu is not None else None
         for _ in range(self.outer):
             d = self.linearize(z, x, r)
             z, ll, lu = self.start(z, ll, lu)
-            for _ in range(self.iterations):
-                z, ll, lu, mu = self.iteration(z, ll, lu, d)
-            res = self.residual(z, d)
+            z, ll, lu, mu, res = self.iteration(z, ll, lu, d)
+            for _ in range(self.iterations - 1):
+                if guarded is None:
+                    z, ll, lu, mu, res = self.iteration(z, ll, lu, d)
+                else:
+                    done = ca.logic_and(mu <= self.exit_mu, res <= RES_TOL)
+                    z, ll, lu, mu, res = guarded(done, z, ll, lu, mu, res, d)
         size = ca.sum1(ca.fabs(z)) + ca.sum1(ca.fabs(ll)) + ca.sum1(ca.fabs(lu))
         ok = ca.logic_and(ca.logic_and(mu <= MU_TOL, res <= RES_TOL), size < 1e300)
         u, m_next = self.finish(z, ll, lu, m, ok)
@@ -270,7 +299,8 @@ class MPCTracker:
     def __init__(self, sys: System, reference, Q, R, *, N: int, dt: float,
                  bounds: Mapping | None = None, method: str = "rti",
                  iterations: int = ITERATIONS, sqp_iterations: int = SQP_ITERATIONS,
-                 terminal=None, outputs=None, params=None, backend: str = "auto"):
+                 terminal=None, outputs=None, params=None, backend: str = "auto",
+                 early_exit: bool = True):
         _check_reference(sys, reference)
         if method not in METHODS:
             raise ModelError(f"method must be one of {METHODS}; got {method!r}. Fix: 'rti' "
@@ -280,19 +310,23 @@ class MPCTracker:
                 raise ModelError(f"{label} must be an integer in 1..100; got {value!r}.")
         if backend not in ("auto", "c", "vm"):
             raise ModelError(f"backend must be one of ('auto', 'c', 'vm'); got {backend!r}.")
+        if not isinstance(early_exit, bool):
+            raise ModelError(f"early_exit must be True or False; got {early_exit!r}. Fix: "
+                             "True (stop a QP once solved) or False (always `iterations`).")
         self._law = predictive_law(sys, Q, R, N=N, dt=dt, bounds=bounds, outputs=outputs)
         self.system, self.trajectory, self.method = sys, reference, method
         self.dt, self.N = float(dt), int(N)
         self.plant_params = _plant_params(sys, reference, params)
         self.terminal = None if terminal is None else _terminal(sys, terminal)
-        self._solver = self._build_solver(iterations, 1 if method == "rti" else sqp_iterations)
+        self._solver = self._build_solver(iterations, 1 if method == "rti" else sqp_iterations,
+                                          EXIT_MU if early_exit else None)
         self._mx = self._solver.step_function()
         self._function, self._backend = self._compiled(backend)
         self._setup_buffers()
         self._rows_cache: dict = {}
 
     # ------------------------------------------------------------ building
-    def _build_solver(self, iterations: int, outer: int) -> MPCSolver:
+    def _build_solver(self, iterations: int, outer: int, exit_mu: float | None) -> MPCSolver:
         law = self._law
         step = rk4_function(self.system)
         xv, uv = ca.SX.sym("x", law.nx), ca.SX.sym("u", law.nu)
@@ -302,7 +336,7 @@ class MPCTracker:
         qp = StageQP(law.nx, law.nu, law.N, A_fixed, B_fixed, law.Q, law.R, *law.bounded())
         return MPCSolver(law, qp, _linearize(law, qp, self.plant_params),
                          qp.start(START_MARGIN, START_MU), qp.iteration(), qp.residual(),
-                         _finish(law, qp), iterations, outer)
+                         _finish(law, qp), iterations, outer, exit_mu)
 
     def _compiled(self, backend: str):
         if backend == "vm" or (backend == "auto" and cbuild.find_compiler() is None):
@@ -321,7 +355,7 @@ class MPCTracker:
         return (self.system.name, law.Q.tobytes(), law.R.tobytes(), law.N, law.dt,
                 law.x_lo.tobytes(), law.x_hi.tobytes(), law.u_lo.tobytes(),
                 law.u_hi.tobytes(), self._solver.iterations, self._solver.outer,
-                self.plant_params)
+                self._solver.exit_mu, self.plant_params)
 
     def _setup_buffers(self) -> None:
         n = self._solver.sizes
@@ -346,10 +380,13 @@ class MPCTracker:
 
     @property
     def params(self) -> Mapping[str, float]:
-        """The numbers baked in: horizon, step, iterations (weights: ``law.Q``, ``law.R``)."""
+        """The numbers baked in: horizon, step, the most interior-point iterations per QP,
+        QPs per step, and the exit complementarity (0: none, a fixed count) -- the weights
+        are ``law.Q``, ``law.R``."""
         return {"N": float(self.N), "dt": self.dt,
                 "iterations": float(self._solver.iterations),
-                "sqp_iterations": float(self._solver.outer)}
+                "sqp_iterations": float(self._solver.outer),
+                "exit_mu": float(self._solver.exit_mu or 0.0)}
 
     @property
     def function(self) -> ca.Function:
@@ -533,6 +570,7 @@ class MPCTracker:
     def __repr__(self) -> str:
         b = self._law.to_json()["bounds"]
         return (f"MPCTracker({self.system.name!r}, {self.method}, N={self.N}, dt={self.dt:g}, "
+                f"{'at most ' if self._solver.exit_mu is not None else ''}"
                 f"{self._solver.iterations} interior-point iterations, bounds={b}, "
                 f"backend={self._backend!r})")
 
@@ -541,7 +579,7 @@ def mpc_tracker(sys: System, reference, Q, R, *, N: int, dt: float,
                 bounds: Mapping | None = None, method: str = "rti",
                 iterations: int = ITERATIONS, sqp_iterations: int = SQP_ITERATIONS,
                 terminal=None, outputs=None, params=None,
-                backend: str = "auto") -> MPCTracker:
+                backend: str = "auto", early_exit: bool = True) -> MPCTracker:
     """Nonlinear MPC along ``reference`` for any model (see :mod:`flatctl.compile._mpc`).
 
     Parameters
@@ -558,7 +596,11 @@ def mpc_tracker(sys: System, reference, Q, R, *, N: int, dt: float,
         Gauss-Newton real-time iteration (one QP per step, warm-started from the shifted
         plan and multipliers) or SQP (``sqp_iterations`` QPs per step).
     iterations : int
-        Interior-point iterations per QP (fixed: known cost, straight-line C).
+        The most interior-point iterations per QP (a known worst-case cost).
+    early_exit : bool
+        Stop a QP's iterations once its complementarity is at most :data:`EXIT_MU` and
+        its dynamics residual at most :data:`RES_TOL` (default); False: always run
+        ``iterations`` (the same cost at every step).
     terminal : array_like, optional
         A fixed terminal weight; default the TV-LQR cost-to-go at the window's end.
     outputs : sequence of str, optional
@@ -580,10 +622,12 @@ def mpc_tracker(sys: System, reference, Q, R, *, N: int, dt: float,
     """
     tracker = MPCTracker(sys, reference, Q, R, N=N, dt=dt, bounds=bounds, method=method,
                       iterations=iterations, sqp_iterations=sqp_iterations, terminal=terminal,
-                      outputs=outputs, params=params, backend=backend)
+                      outputs=outputs, params=params, backend=backend,
+                      early_exit=early_exit)
     # how it was made: data that pickles, so a sweep's workers can build it again
     tracker.recipe = (mpc_tracker, dict(sys=sys, reference=reference, Q=Q, R=R, N=N, dt=dt,
                                         bounds=bounds, method=method, iterations=iterations,
                                         sqp_iterations=sqp_iterations, terminal=terminal,
-                                        outputs=outputs, params=params, backend=backend))
+                                        outputs=outputs, params=params, backend=backend,
+                                        early_exit=early_exit))
     return tracker

@@ -141,26 +141,38 @@ def dare_gains(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray, *,
 
 
 # ---------------------------------------------------------------- SX: the stage QP
-def _chol(M: list[list]) -> list[list]:
+def _reciprocal(v):
+    """1 / v as a value to multiply by. Written 2 / (2 v) -- the same number, since
+    doubling is exact -- because CasADi rewrites x * (1 / v) back into x / v, and one
+    division per use is what the reciprocal is there to save."""
+    return 2 / (2 * v)
+
+
+def _chol(M: list[list]) -> tuple[list[list], list]:
+    """(L, 1 / diag(L)) with L L' = M: the reciprocals are kept so that every solve
+    multiplies (a division costs several multiplications in C)."""
     n = len(M)
     L: list[list] = [[None] * n for _ in range(n)]
+    inv: list = [None] * n
     for j in range(n):
         L[j][j] = ca.sqrt(M[j][j] - sum((L[j][k] * L[j][k] for k in range(j)), ca.SX(0)))
+        inv[j] = _reciprocal(L[j][j])
         for i in range(j + 1, n):
-            L[i][j] = (M[i][j] - sum((L[i][k] * L[j][k] for k in range(j)), ca.SX(0))) / L[j][j]
-    return L
+            L[i][j] = (M[i][j] - sum((L[i][k] * L[j][k] for k in range(j)), ca.SX(0))) * inv[j]
+    return L, inv
 
 
-def _chol_solve(L: list[list], b: ca.SX) -> ca.SX:
-    """(L L')^-1 b, column by column."""
+def _chol_solve(factor: tuple[list[list], list], b: ca.SX) -> ca.SX:
+    """(L L')^-1 b, column by column, from :func:`_chol`'s factor."""
+    L, inv = factor
     n, cols = len(L), []
     for c in range(b.shape[1]):
         y: list = [None] * n
         for i in range(n):
-            y[i] = (b[i, c] - sum((L[i][k] * y[k] for k in range(i)), ca.SX(0))) / L[i][i]
+            y[i] = (b[i, c] - sum((L[i][k] * y[k] for k in range(i)), ca.SX(0))) * inv[i]
         x: list = [None] * n
         for i in range(n - 1, -1, -1):
-            x[i] = (y[i] - sum((L[k][i] * x[k] for k in range(i + 1, n)), ca.SX(0))) / L[i][i]
+            x[i] = (y[i] - sum((L[k][i] * x[k] for k in range(i + 1, n)), ca.SX(0))) * inv[i]
         cols.append(ca.vertcat(*x))
     return ca.horzcat(*cols)
 
@@ -306,25 +318,35 @@ class StageQP:
         return ca.vertcat(*[v for k in range(self.N) for v in (us[k], xs[k])])
 
     def iteration(self) -> ca.Function:
-        """One Mehrotra predictor-corrector step ``(z, ll, lu, d) -> (z, ll, lu, mu)``.
+        """One Mehrotra predictor-corrector step ``(z, ll, lu, d) -> (z, ll, lu, mu, res)``.
 
         ``ll``, ``lu`` are the multipliers of the finite lower and upper bounds (> 0),
-        ``mu`` the complementarity of the iterate returned. ``z`` must be strictly inside
-        the bounds (:meth:`start` makes it so); it stays so.
+        ``mu`` the complementarity and ``res`` the largest dynamics violation of the
+        iterate returned (what the caller's convergence test reads). ``z`` must be strictly
+        inside the bounds (:meth:`start` makes it so); it stays so. Every division of the
+        step is one reciprocal per slack and multiplier (2 (nl + nh) in all) and one per
+        Cholesky pivot; the step lengths come from a max-ratio test with no branch:
+        alpha_max = 1 / max_i(-dv_i / v_i), the step min(1, TAU alpha_max) -- a full step
+        whenever it keeps every slack above (1 - TAU) of its value, which ends the
+        dynamics residual of a warm start in one step.
         """
         nz, (il, lv), (ih, hv) = self.nz, self.lower, self.upper
         z, d = ca.SX.sym("z", nz), ca.SX.sym("d", self.nd)
         ll, lu = ca.SX.sym("ll", il.size), ca.SX.sym("lu", ih.size)
         x0, A, B, c, q, r, P = self.unpack(d)
-        s = z[il.tolist()] - lv if il.size else ca.SX(0, 1)
-        t = hv - z[ih.tolist()] if ih.size else ca.SX(0, 1)
+        empty = ca.SX(0, 1)
+        s = z[il.tolist()] - lv if il.size else empty
+        t = hv - z[ih.tolist()] if ih.size else empty
+        inv_s, inv_t = _reciprocal(s), _reciprocal(t)     # the reciprocals, once
+        inv_ll, inv_lu = _reciprocal(ll), _reciprocal(lu)
         m = max(il.size + ih.size, 1)
         mu = (ca.dot(s, ll) + ca.dot(t, lu)) / m
+        sig_l, sig_u = ll * inv_s, lu * inv_t
         sigma_z = ca.SX(nz, 1)
         if il.size:
-            sigma_z[il.tolist()] = sigma_z[il.tolist()] + ll / s
+            sigma_z[il.tolist()] = sigma_z[il.tolist()] + sig_l
         if ih.size:
-            sigma_z[ih.tolist()] = sigma_z[ih.tolist()] + lu / t
+            sigma_z[ih.tolist()] = sigma_z[ih.tolist()] + sig_u
         sx, su = self._split(sigma_z)
         zx, zu = self._split(z)
         Qt = [self.Q + ca.diag(sx[k]) for k in range(self.N - 1)]
@@ -336,42 +358,48 @@ class StageQP:
             """Step (dz, ds, dt, dll, dlu) with complementarity targets el, eu."""
             lin = ca.SX(nz, 1)
             if il.size:
-                lin[il.tolist()] = lin[il.tolist()] - el / s
+                lin[il.tolist()] = lin[il.tolist()] - el * inv_s
             if ih.size:
-                lin[ih.tolist()] = lin[ih.tolist()] + eu / t
+                lin[ih.tolist()] = lin[ih.tolist()] + eu * inv_t
             lx, lu_ = self._split(lin)
             qs = [q[k] - sx[k] * zx[k] + lx[k] for k in range(self.N)]
             rs = [r[k] - su[k] * zu[k] + lu_[k] for k in range(self.N)]
             xs, us = self._solve(fact, A, B, c, qs, rs, x0)
             dz = self._pack_z(xs, us) - z
-            ds = dz[il.tolist()] if il.size else ca.SX(0, 1)
-            dt = -dz[ih.tolist()] if ih.size else ca.SX(0, 1)
-            dll = (el - ll * s - ll * ds) / s if il.size else ca.SX(0, 1)
-            dlu = (eu - lu * t - lu * dt) / t if ih.size else ca.SX(0, 1)
+            ds = dz[il.tolist()] if il.size else empty
+            dt = -dz[ih.tolist()] if ih.size else empty
+            # (el - ll s - ll ds) / s and (eu - lu t - lu dt) / t, by the reciprocals
+            dll = el * inv_s - ll - sig_l * ds if il.size else empty
+            dlu = eu * inv_t - lu - sig_u * dt if ih.size else empty
             return dz, ds, dt, dll, dlu
 
-        def longest(v, dv):
-            step = ca.SX(1.0)
-            for i in range(v.numel()):
-                step = ca.fmin(step, ca.if_else(dv[i] < 0, -v[i] / dv[i], 1.0))
-            return step
+        def ratio(dv, inv_v):
+            """max(0, max_i -dv_i / v_i): 1 / the longest step keeping v + a dv >= 0."""
+            worst = ca.SX(0.0)
+            for i in range(dv.numel()):
+                worst = ca.fmax(worst, -dv[i] * inv_v[i])
+            return worst
 
+        inv_p, inv_d = ca.vertcat(inv_s, inv_t), ca.vertcat(inv_ll, inv_lu)
         zero_l, zero_u = ca.SX.zeros(il.size), ca.SX.zeros(ih.size)
         dz, ds, dt, dll, dlu = newton(zero_l, zero_u)
-        ap = longest(ca.vertcat(s, t), ca.vertcat(ds, dt))
-        ad = longest(ca.vertcat(ll, lu), ca.vertcat(dll, dlu))
+        ap = _reciprocal(ca.fmax(1.0, ratio(ca.vertcat(ds, dt), inv_p)))
+        ad = _reciprocal(ca.fmax(1.0, ratio(ca.vertcat(dll, dlu), inv_d)))
         mu_aff = (ca.dot(s + ap * ds, ll + ad * dll) + ca.dot(t + ap * dt, lu + ad * dlu)) / m
         sigma = ca.fmin(1.0, (mu_aff / ca.fmax(mu, MU_MIN)) ** 3)
         target = ca.fmax(sigma * mu, MU_MIN)
         dz, ds, dt, dll, dlu = newton(target - ds * dll, target - dt * dlu)
-        ap = ca.fmin(1.0, TAU * longest(ca.vertcat(s, t), ca.vertcat(ds, dt)))
-        ad = ca.fmin(1.0, TAU * longest(ca.vertcat(ll, lu), ca.vertcat(dll, dlu)))
+        ap = TAU / ca.fmax(TAU, ratio(ca.vertcat(ds, dt), inv_p))
+        ad = TAU / ca.fmax(TAU, ratio(ca.vertcat(dll, dlu), inv_d))
         z_next, ll_next, lu_next = z + ap * dz, ll + ad * dll, lu + ad * dlu
-        s_n = z_next[il.tolist()] - lv if il.size else ca.SX(0, 1)
-        t_n = hv - z_next[ih.tolist()] if ih.size else ca.SX(0, 1)
+        s_n = z_next[il.tolist()] - lv if il.size else empty
+        t_n = hv - z_next[ih.tolist()] if ih.size else empty
         mu_next = (ca.dot(s_n, ll_next) + ca.dot(t_n, lu_next)) / m
-        return ca.Function("flatctl_ipm", [z, ll, lu, d], [z_next, ll_next, lu_next, mu_next],
-                           ["z", "ll", "lu", "d"], ["z_next", "ll_next", "lu_next", "mu"])
+        res_next = self._residual(z_next, x0, A, B, c)
+        return ca.Function("flatctl_ipm", [z, ll, lu, d],
+                           [z_next, ll_next, lu_next, mu_next, res_next],
+                           ["z", "ll", "lu", "d"],
+                           ["z_next", "ll_next", "lu_next", "mu", "res"])
 
     def start(self, margin: float, mu0: float) -> ca.Function:
         """``(z, ll, lu) -> (z, ll, lu)``: a strictly interior start from a warm one.
@@ -403,10 +431,8 @@ class StageQP:
         return ca.Function("flatctl_ipm_start", [z, ll, lu], [zn, lln, lun],
                            ["z", "ll", "lu"], ["z_start", "ll_start", "lu_start"])
 
-    def residual(self) -> ca.Function:
-        """``(z, d) -> (res)``: the largest violation of x_j+1 = A_j x_j + B_j u_j + c_j."""
-        z, d = ca.SX.sym("z", self.nz), ca.SX.sym("d", self.nd)
-        x0, A, B, c, _, _, _ = self.unpack(d)
+    def _residual(self, z, x0, A, B, c):
+        """The largest |A_j x_j + B_j u_j + c_j - x_j+1| of ``z``."""
         xs, us = self._split(z)
         worst, x = ca.SX(0), x0
         for k in range(self.N):
@@ -414,7 +440,14 @@ class StageQP:
             for i in range(self.nx):
                 worst = ca.fmax(worst, ca.fabs(gap[i]))
             x = xs[k]
-        return ca.Function("flatctl_ipm_residual", [z, d], [worst], ["z", "d"], ["residual"])
+        return worst
+
+    def residual(self) -> ca.Function:
+        """``(z, d) -> (res)``: the largest violation of x_j+1 = A_j x_j + B_j u_j + c_j."""
+        z, d = ca.SX.sym("z", self.nz), ca.SX.sym("d", self.nd)
+        x0, A, B, c, _, _, _ = self.unpack(d)
+        return ca.Function("flatctl_ipm_residual", [z, d], [self._residual(z, x0, A, B, c)],
+                           ["z", "d"], ["residual"])
 
 
 def check_structure(A_fixed, B_fixed) -> None:
