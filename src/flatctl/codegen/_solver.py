@@ -65,8 +65,10 @@ SOLVER_CODES = (*ct.RETURN_CODES,
 _CODE = {s: v for s, v, _ in SOLVER_CODES}
 #: C vs Python for the MPC: |c - p| <= SOLVER_ATOL * max(1, |p|) on u and on the carried
 #: plan and multipliers. Both run the same arithmetic in a different order (flatctl's
-#: emitter vs CasADi's code generator); ten interior-point iterations and a Cholesky per
-#: stage amplify the last-place differences to ~1e-10 at most on the rows checked.
+#: emitter vs CasADi's code generator); up to ten interior-point iterations and a
+#: Cholesky per stage amplify the last-place differences to ~1e-10 at most on the rows
+#: checked. (The early exit compares mu with EXIT_MU in both: only a mu within ~1e-10
+#: relative of it could stop the two after different counts.)
 SOLVER_ATOL = 1e-7
 
 

@@ -137,16 +137,17 @@ class MPCSolver:
         z = m[:n["nz"]]
         ll, lu = m[n["nz"]:n["nz"] + n["nl"]], m[n["nz"] + n["nl"]:n["nz"] + n["nl"] + n["nh"]]
         mu = res = ca.MX(0)
-        guarded = self.guarded_iteration() if self.exit_mu is not None else None
+        exit_mu = self.exit_mu
+        guarded = self.guarded_iteration() if exit_mu is not None else None
         for _ in range(self.outer):
             d = self.linearize(z, x, r)
             z, ll, lu = self.start(z, ll, lu)
             z, ll, lu, mu, res = self.iteration(z, ll, lu, d)
             for _ in range(self.iterations - 1):
-                if guarded is None:
+                if guarded is None or exit_mu is None:
                     z, ll, lu, mu, res = self.iteration(z, ll, lu, d)
                 else:
-                    done = ca.logic_and(mu <= self.exit_mu, res <= RES_TOL)
+                    done = ca.logic_and(mu <= exit_mu, res <= RES_TOL)
                     z, ll, lu, mu, res = guarded(done, z, ll, lu, mu, res, d)
         size = ca.sum1(ca.fabs(z)) + ca.sum1(ca.fabs(ll)) + ca.sum1(ca.fabs(lu))
         ok = ca.logic_and(ca.logic_and(mu <= MU_TOL, res <= RES_TOL), size < 1e300)

@@ -15,11 +15,12 @@ Two uses of the backward discrete Riccati recursion on e_k+1 = A_k e_k + B_k v_k
   solved by a primal-dual interior point (Mehrotra predictor-corrector) whose every
   Newton step is one Riccati factorization (shared by the predictor and the corrector)
   and two solves, O(N (nx + nu)^3) per iteration instead of the O((N (nx + nu))^3) of a
-  dense KKT system. The iteration is one SX function (:meth:`StageQP.iteration`), run a
-  fixed number of times: straight-line code with no branch, no allocation and a known
-  cost, which flatctl's C emitter writes like any law. Iterates stay strictly inside the
-  bounds (fraction to the boundary 0.995), so a command taken from any iterate is within
-  them. The structural zeros and constants of A_j, B_j (the Jacobian's sparsity: 1 on
+  dense KKT system. The iteration is one SX function (:meth:`StageQP.iteration`), run at
+  most a given number of times (the caller stops once the iterate it returns is solved):
+  straight-line code with no branch, no allocation and a known cost, which flatctl's C
+  emitter writes like any law. Iterates stay strictly inside the bounds (fraction to the
+  boundary 0.995, a full step when it keeps every slack above 0.5 % of its value), so a
+  command taken from any iterate is within them. The structural zeros and constants of A_j, B_j (the Jacobian's sparsity: 1 on
   the diagonal, dt where an input drives a state) are built in, and only the upper
   triangle of each P is computed.
 """

@@ -110,7 +110,7 @@ def step_function(sys, controller, dt: float, params=()) -> ca.Function:
     except RuntimeError:  # an External or otherwise non-expandable controller: MX (VM only)
         return step
     # an External stays a call inside SX (no C to generate for it), and a controller that
-    # calls its pieces many times (an MPC's fixed interior-point iterations) would inline
+    # calls its pieces many times (an MPC's interior-point iterations) would inline
     # into straight-line code too long to compile: both keep the MX step (VM)
     calls = any(expanded.instruction_id(k) == ca.OP_CALL
                 for k in range(expanded.n_instructions()))
