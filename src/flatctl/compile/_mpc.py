@@ -25,7 +25,8 @@ One step of :class:`MPCTracker` (the problem is :class:`flatctl.laws.PredictiveL
    one step with the counters ``status`` (0 solved, 1 fallback), ``fails``, ``clips``.
 
 The composed step ``(x, r, m, dt) -> (u, m_next)`` is one CasADi Function (MX calling the
-SX pieces; the iterations after the first behind a CasADi conditional, a branch in C); the Python path runs it as C, built
+SX pieces; the iterations after the first behind a CasADi conditional, a branch in C);
+the Python path runs it as C, built
 like every compiled law (:func:`flatctl.compile.casadi_source`,
 :func:`flatctl.compile.build_shared`, a CasADi ``external`` behind a ``FunctionBuffer``)
 -- or in CasADi's VM without a compiler. :func:`flatctl.codegen.generate_c` writes the same
@@ -119,7 +120,7 @@ class MPCSolver:
         z, ll, lu = (ca.MX.sym(k, n[s]) for k, s in (("z", "nz"), ("ll", "nl"), ("lu", "nh")))
         mu, res, d = ca.MX.sym("mu"), ca.MX.sym("res"), ca.MX.sym("d", n["nd"])
         args = [z, ll, lu, mu, res, d]
-        run = ca.Function("flatctl_ipm_run", args, self.iteration(z, ll, lu, d))
+        run = ca.Function("flatctl_ipm_run", args, self.iteration.call([z, ll, lu, d]))
         keep = ca.Function("flatctl_ipm_keep", args, [z, ll, lu, mu, res])
         return ca.Function.conditional("flatctl_ipm_guarded", [run], keep)
 

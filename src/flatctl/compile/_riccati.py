@@ -20,9 +20,9 @@ Two uses of the backward discrete Riccati recursion on e_k+1 = A_k e_k + B_k v_k
   straight-line code with no branch, no allocation and a known cost, which flatctl's C
   emitter writes like any law. Iterates stay strictly inside the bounds (fraction to the
   boundary 0.995, a full step when it keeps every slack above 0.5 % of its value), so a
-  command taken from any iterate is within them. The structural zeros and constants of A_j, B_j (the Jacobian's sparsity: 1 on
-  the diagonal, dt where an input drives a state) are built in, and only the upper
-  triangle of each P is computed.
+  command taken from any iterate is within them. The structural zeros and constants of
+  A_j, B_j (the Jacobian's sparsity: 1 on the diagonal, dt where an input drives a state)
+  are built in, and only the upper triangle of each P is computed.
 """
 
 from __future__ import annotations
