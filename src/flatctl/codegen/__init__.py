@@ -17,7 +17,7 @@ from ._harness import STRICT_C_FLAGS, BuiltC, build_c
 from ._kit import KIT_FILES, c_conflicts
 from ._limits import LIMIT_TOL, numerical_limits, shift_pairs
 from ._names import MAX_NAME, check_identifier
-from ._precision import PRECISIONS
+from ..compile import PRECISIONS
 from ._sidecar import ATOL, FLOAT_RANGE_TOL, RTOL, SIDECAR_FORMAT, read_sidecar
 from ._templates import RETURN_CODES
 from ._verify import VerifyReport, json_safe, verify_c

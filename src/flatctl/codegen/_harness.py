@@ -23,7 +23,7 @@ from ..compile import SHARED_FLAGS, compile_command, controller_from_spec, find_
 from ..errors import CodegenError
 from . import _templates as ct
 from ._names import check_identifier
-from ._precision import Precision, precision_of
+from ..compile import Precision, precision_of
 from ._sidecar import check_matching, read_sidecar, targets
 from ._writer import Entry, c_entries
 

@@ -23,7 +23,7 @@ import math
 import numpy as np
 
 from ..compile import commanded_memory
-from ._precision import Precision
+from ..compile import Precision
 from ._rows import Block, Reference, bad_rows, edge_rows, expected, random_rows, range_rows, \
     spread, tolerance
 from ._templates import CODE
@@ -248,7 +248,7 @@ def _start_table(entry, prec: Precision, name: str, rows: list[dict]) -> tuple[s
 
 def selftest_source(entries, name: str, prec: Precision) -> str:
     """The text of ``NAME_test.c`` for the entry points of one generated file."""
-    from ._templates import helpers
+    from ..compile import finiteness_helpers
     tables, loops, total = [], [], 0
     for e in entries:
         rows = vectors(e, prec)
@@ -269,7 +269,8 @@ def selftest_source(entries, name: str, prec: Precision) -> str:
             "index of the first failure. Build on the host:\n"
             f" *   cc -std=c99 -D{up}_SELFTEST_MAIN {name}.c {name}_test.c -lm\n */\n"
             "#include <math.h>\n#include <stdint.h>\n#include <string.h>\n"
-            f"#include \"{name}.h\"\n\n" + helpers(name, prec, vectors=False, nan=False) + "\n"
+            f"#include \"{name}.h\"\n\n"
+            + finiteness_helpers(name, prec, vectors=False, nan=False) + "\n"
             + _poison_fn(name, prec) + "\n" + "\n".join(tables) + "\n"
             f"int {name}_selftest(void)\n{{\n  int k, failed = 0;\n" + "\n".join(loops)
             + "\n  (void)failed;\n  return 0;\n}\n\n"

@@ -3,7 +3,7 @@
 :func:`flatctl.codegen.generate_c` writes an :class:`~flatctl.compile.MPCTracker` here:
 the SX pieces of :attr:`MPCTracker.solver` (linearization, interior start, one
 Riccati-based interior-point iteration, dynamics residual, finish) each become one static
-straight-line function (:func:`flatctl.codegen._emit.emit_function`, the emitter of every
+straight-line function (:func:`flatctl.compile.emit_function`, the emitter of every
 law), and the entry points loop over them: the interior point runs at most ``iterations``
 iterations, so a step has a known worst-case cost; it breaks out once the QP is solved
 (the tracker's ``early_exit``, the same test as the Python step's), else it runs them all
@@ -34,7 +34,6 @@ import hashlib
 import json
 import shutil
 import tempfile
-from collections.abc import Callable
 from pathlib import Path
 
 import casadi as ca
@@ -43,15 +42,15 @@ import numpy as np
 from .._version import __version__
 from ..compile import SHARED_FLAGS, compile_command, find_compiler, run_compiler
 from ..compile._lqr import sample_times
-from ..compile._mpc import MU_TOL, RES_TOL
+from ..compile._mpc import RES_TOL
 from ..errors import CodegenError, OutputExistsError
 from . import _templates as ct
-from ._emit import emit_function
+from ..compile import finiteness_helpers
 from ._harness import STRICT_C_FLAGS
 from .._files import ensure_folder, write_file, write_files
 from ._kit import c_conflicts, kit_files, kit_owned
 from ._names import check_identifier, include_guard
-from ._precision import precision_of
+from ..compile import precision_of
 from ._sidecar import SIDECAR_FORMAT, check_matching, read_sidecar, targets
 
 __all__ = ["SOLVER_ATOL", "SOLVER_CODES", "solver_vectors", "verify_solver_c",
@@ -73,56 +72,15 @@ SOLVER_ATOL = 1e-7
 
 
 # ---------------------------------------------------------------- C text
-def _pieces(solver, name: str, prec) -> list[str]:
-    """The static functions of the solver pieces (flatctl's emitter)."""
-    n = solver.sizes
-    t = prec.ctype
-
-    def element(label: str, scalar: bool) -> Callable[[int], str]:
-        return (lambda nz: label) if scalar else (lambda nz: f"{label}[{nz}]")
-
-    def emit(fn, suffix, groups, outs):
-        args: list[str] = []
-        inputs: list[Callable[[int], str]] = []
-        arguments: list[str | None] = []
-        for label, size in groups:
-            if size == 0:
-                inputs.append(element("0", True))
-                arguments.append(None)
-                continue
-            args.append(f"{t} {label}" if size == -1 else f"const {t} {label}[{size}]")
-            inputs.append(element(label, size == -1))
-            arguments.append(label)
-        names = []
-        for label, size in outs:
-            args.append(f"{t} {label}[{max(size, 1)}]")
-            names.append(label)
-        text, _ = emit_function(fn, name=name, function=f"{name}_{suffix}",
-                                signature=", ".join(args), inputs=inputs,
-                                arguments=arguments, outputs=names, prec=prec)
-        return text
-    nz, nl, nh, nd = n["nz"], n["nl"], n["nh"], n["nd"]
-    return [
-        emit(solver.linearize, "linearize", [("zb", nz), ("x", n["nx"]), ("r", n["nr"])],
-             [("d", nd)]),
-        emit(solver.start, "start", [("z", nz), ("ll", nl), ("lu", nh)],
-             [("zo", nz), ("llo", nl), ("luo", nh)]),
-        emit(solver.iteration, "ipm", [("z", nz), ("ll", nl), ("lu", nh), ("d", nd)],
-             [("zo", nz), ("llo", nl), ("luo", nh), ("mu", 1), ("res", 1)]),
-        emit(solver.finish, "finish", [("z", nz), ("ll", nl), ("lu", nh), ("m", n["nm"]),
-                                       ("ok", -1)], [("u", n["nu"]), ("mn", n["nm"])]),
-    ]
-
-
 def _step_entry(solver, name: str) -> str:
     n, up = solver.sizes, name.upper()
     nz, nl, nh = n["nz"], n["nl"], n["nh"]
-    arr = lambda label, size: f"{label}[2][{max(size, 1)}]"
-    lv = lambda label, size, i: f", {label}[{i}]" if size else ""
+    arrays = ", ".join(f"{label}[2][{size}]" for label, size in (("z", nz), ("ll", nl),
+                                                                  ("lu", nh)) if size)
+    cur = solver.c_multipliers("cur")
     lines = [f"int {name}_step({name}_state *s, const double x[{up}_NX], "
              f"const double ref[{up}_NR], double dt, double u[{up}_NU])", "{",
-             f"  double out[{up}_NU] = {{0.0}};",
-             f"  double {arr('z', nz)}, {arr('ll', nl)}, {arr('lu', nh)};",
+             f"  double out[{up}_NU] = {{0.0}};", f"  double {arrays};",
              f"  double d[{n['nd']}], mn[{up}_NM], mu[1] = {{0.0}}, res[1] = {{0.0}};",
              "  int rc, o, k, cur = 0, ok;", f"  if (!u) return {up}_ERR_NULL;",
              f"  if (!s || !x || !ref) rc = {up}_ERR_NULL;",
@@ -135,26 +93,15 @@ def _step_entry(solver, name: str) -> str:
         lines.append(f"    memcpy(ll[0], s->m + {nz}, sizeof ll[0]);")
     if nh:
         lines.append(f"    memcpy(lu[0], s->m + {nz + nl}, sizeof lu[0]);")
-    # the early exit of MPCSolver.step_function: stop once mu <= EXIT_MU, res <= RES_TOL
-    exit_test = ([f"        if (k > 0 && mu[0] <= {up}_EXIT_MU && res[0] <= {up}_RES_TOL) "
-                  "break;"] if solver.exit_mu is not None else [])
-    lines += [f"    for (o = 0; o < {solver.outer}; ++o) {{",
-              f"      (void){name}_linearize(z[cur], x, ref, d);",
-              f"      (void){name}_start(z[cur]{lv('ll', nl, 'cur')}{lv('lu', nh, 'cur')}, "
-              f"z[1 - cur]{lv('ll', nl, '1 - cur')}{lv('lu', nh, '1 - cur')});",
-              "      cur = 1 - cur;",
-              f"      for (k = 0; k < {solver.iterations}; ++k) {{",
-              *exit_test,
-              f"        (void){name}_ipm(z[cur]{lv('ll', nl, 'cur')}{lv('lu', nh, 'cur')}, d, "
-              f"z[1 - cur]{lv('ll', nl, '1 - cur')}{lv('lu', nh, '1 - cur')}, mu, res);",
-              "        cur = 1 - cur;", "      }", "    }",
+    # the loop of MPCSolver.step_function (the same lines as the tracker's native C); the
+    # solved test on the exponent bits, which -ffast-math cannot fold away
+    lines += [*solver.c_loop(name, "    "),
               f"    ok = !{name}_bad_n(z[cur], {nz})"
               + (f" && !{name}_bad_n(ll[cur], {nl})" if nl else "")
               + (f" && !{name}_bad_n(lu[cur], {nh})" if nh else "")
               + f" && !{name}_bad(mu[0]) && mu[0] <= {up}_MU_TOL && !{name}_bad(res[0])"
               f" && res[0] <= {up}_RES_TOL;",
-              f"    if ({name}_finish(z[cur]{lv('ll', nl, 'cur')}{lv('lu', nh, 'cur')}, s->m, "
-              "ok ? 1.0 : 0.0, out, mn)) {",
+              f"    if ({name}_finish(z[cur]{cur}, s->m, ok ? 1.0 : 0.0, out, mn)) {{",
               f"      rc = {up}_ERR_RANGE;", "    } else {",
               "      memcpy(s->m, mn, sizeof mn);",
               f"      rc = ok ? {up}_OK : {up}_ERR_SOLVER;", "    }", "  }",
@@ -193,9 +140,7 @@ def _header(controller, name: str) -> str:
     return (f"/*\n{_doc(controller, name)}\n *\n * Return codes:\n{docs}\n */\n"
             f"#ifndef {guard}\n#define {guard}\n\n#ifdef __cplusplus\nextern \"C\" {{\n#endif\n\n"
             f"{codes}\n\n/* Sizes: state, command, reference row, carried state. */\n{sizes}\n"
-            f"#define {up}_MU_TOL {MU_TOL!r}\n#define {up}_RES_TOL {RES_TOL!r}\n"
-            + (f"#define {up}_EXIT_MU {solver.exit_mu!r}\n" if solver.exit_mu is not None
-               else "") + "\n"
+            + solver.c_defines(name) + "\n"
             f"/* The carried state: the plan (shifted), the bound multipliers and the counters\n"
             f"   status, fails, clips (the layout of MPCTracker.memory). */\n"
             f"typedef struct {{ double m[{up}_NM]; }} {name}_state;\n\n"
@@ -244,8 +189,8 @@ def _source(controller, name: str, prec) -> str:
             "with -lm). Finiteness is tested on the exponent bits (holds under -ffast-math).\n"
             " */\n#include <float.h>\n#include <math.h>\n#include <stdint.h>\n#include <string.h>\n"
             f"#include \"{name}.h\"\n\n{prec.static_assertion(name)}\n")
-    return (head + ct.helpers(name, prec, vectors=True, nan=False) + "\n"
-            + "\n".join(_pieces(solver, name, prec)) + "\n/* ---- entry points ---- */\n"
+    return (head + finiteness_helpers(name, prec, vectors=True, nan=False) + "\n"
+            + "\n".join(solver.c_pieces(name, prec)) + "\n/* ---- entry points ---- */\n"
             + _init_entries(solver, name) + "\n" + _step_entry(solver, name))
 
 
@@ -257,7 +202,7 @@ def _rows(controller, n: int, seed: int):
     times = sample_times(traj, dt)
     rows = controller.reference_rows(None, times)
     rng = np.random.default_rng(seed)
-    fn = controller.function
+    fn = controller.vm_function      # CasADi's VM: independent of the emitter's C
     from ..compile import rk4_function
     step = rk4_function(controller.system)
     X: list[np.ndarray] = []
@@ -280,7 +225,7 @@ def _rows(controller, n: int, seed: int):
 
 
 def _expected(controller, X, R, M):
-    fn, dt = controller.function, controller.dt
+    fn, dt = controller.vm_function, controller.dt
     us, ms = [], []
     for x, r, m in zip(X, R, M):
         u, mn = fn(x, r, m, dt)

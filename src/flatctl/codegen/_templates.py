@@ -12,9 +12,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ._precision import Precision
+from ..compile import Precision
 
-__all__ = ["RETURN_CODES", "UNITS", "EntryShape", "harness", "helpers", "init_entry",
+__all__ = ["RETURN_CODES", "UNITS", "EntryShape", "harness", "init_entry",
            "init_from_ref_entry", "prototypes", "static_entry", "step_entry", "vector_doc"]
 
 #: Return codes of the entry points (suffix, value, meaning).
@@ -67,25 +67,6 @@ def vector_doc(label: str, names, note: str) -> str:
 
 def _zeros(prec: Precision, n: int) -> str:
     return "{" + ", ".join([prec.literal(0.0)] * max(n, 1)) + "}"
-
-
-def helpers(name: str, prec: Precision, *, vectors: bool, nan: bool) -> str:
-    """``NAME_bad`` (one value), ``NAME_bad_n`` (an array) and ``NAME_nan``: finiteness
-    by the exponent bits through memcpy, which -ffast-math / -ffinite-math-only cannot
-    fold away (``isfinite`` they may)."""
-    t, u = prec.ctype, prec.uint
-    text = (f"/* 1 when v is NaN or infinite: all exponent bits set. A bit test, not isfinite(),\n"
-            f"   so that -ffast-math / -ffinite-math-only cannot remove it. */\n"
-            f"static int {name}_bad({t} v)\n{{\n  {u} bits;\n  memcpy(&bits, &v, sizeof bits);\n"
-            f"  return (bits & {prec.exponent_mask}) == {prec.exponent_mask};\n}}\n")
-    if vectors:
-        text += (f"\nstatic int {name}_bad_n(const {t} *v, int n)\n{{\n  int i, bad = 0;\n"
-                 f"  for (i = 0; i < n; ++i) bad |= {name}_bad(v[i]);\n  return bad;\n}}\n")
-    if nan:
-        text += (f"\n/* A quiet NaN from its bits (a branch the law leaves undefined). */\n"
-                 f"static {t} {name}_nan(void)\n{{\n  const {u} bits = {prec.quiet_nan};\n"
-                 f"  {t} v;\n  memcpy(&v, &bits, sizeof v);\n  return v;\n}}\n")
-    return text
 
 
 def _arg(prec: Precision, label: str, n: int, const: bool = True) -> list[str]:

@@ -37,7 +37,7 @@ from ..errors import CodegenError
 from ..symbolic import short
 from . import _templates as ct
 from ._harness import STRICT_C_FLAGS, BuiltC, build_c
-from ._precision import Precision
+from ..compile import Precision
 from ._rows import Block, Reference, bad_rows, edge_rows, expected, random_rows, range_rows, \
     spread, tolerance
 from ._sidecar import ATOL, FLOAT_RANGE_TOL, RTOL

@@ -6,7 +6,7 @@ regulator without reference, a stateful law -- as self-contained C99/C11, in dou
 float:
 
 - ``NAME.c``: the gains and limits as named constants (``static const float NAME_K1 =
-  0.4f;``), one static straight-line function per law (:mod:`flatctl.codegen._emit`)
+  0.4f;``), one static straight-line function per law (:mod:`flatctl.compile._emit`)
   and the entry points ``NAME`` / ``NAME_init`` / ``NAME_init_from_ref`` / ``NAME_step``
   -- the only external symbols. libm only, no heap, no mutable globals, no macro that
   changes a type; clean under ``-std=c99``/``-std=c11 -Wall -Wextra -Werror -pedantic
@@ -42,11 +42,11 @@ from ..compile import casadi_function, commanded_memory, generic_function
 from ..errors import CodegenError, OutputExistsError
 from ..symbolic import short
 from . import _templates as ct
-from ._emit import emit_function
+from ..compile import emit_function, finiteness_helpers
 from ._kit import c_conflicts, kit_files, kit_owned, readme_section
 from ._limits import float_estimate, numerical_limits, shift_pairs
 from ._names import check_identifier, include_guard
-from ._precision import Precision, precision_of
+from ..compile import Precision, precision_of
 from ._selftest import selftest_source
 from ._sidecar import SIDECAR_FORMAT, targets
 
@@ -319,8 +319,9 @@ def _source(controller, entries, consts, name: str, prec: Precision, pairs) -> s
             "/* Gains and limits, baked in. */\n")
     constants = [f"static const {prec.ctype} {c} = {prec.literal(v)};"
                  for p, (c, v) in consts.items() if p in used]
-    return (head + "\n".join(constants) + "\n\n" + ct.helpers(name, prec, vectors=True, nan=nan)
-            + "\n" + "\n".join(bodies) + "\n/* ---- entry points ---- */\n"
+    return (head + "\n".join(constants) + "\n\n"
+            + finiteness_helpers(name, prec, vectors=True, nan=nan) + "\n"
+            + "\n".join(bodies) + "\n/* ---- entry points ---- */\n"
             + "\n".join(entry_text))
 
 

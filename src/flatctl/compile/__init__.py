@@ -15,7 +15,10 @@ dynamics/integrator functions that planning and simulation share
 section 3.1: the time-varying LQR (:func:`tv_lqr_gains`, :class:`LQRTracker`,
 :func:`lqr_tracker`: exact Jacobians of the RK4 step, a backward Riccati recursion) and the
 nonlinear MPC (:class:`MPCTracker`, :func:`mpc_tracker`: multiple shooting, Gauss-Newton
-RTI or SQP, each QP by flatctl's own Riccati-based interior point, :class:`StageQP`).
+RTI or SQP, each QP by flatctl's own Riccati-based interior point, :class:`StageQP`);
+and flatctl's own C emitter (:func:`emit_function`: an SX function as one straight-line
+static C function, in either of the :data:`PRECISIONS`), which writes the MPC's native
+step here and every law's C in :mod:`flatctl.codegen`.
 
 May import: :mod:`flatctl.errors`, :mod:`flatctl.symbolic`, :mod:`flatctl.verify`,
 :mod:`flatctl.flat`, :mod:`flatctl.laws`.
@@ -50,11 +53,13 @@ from ._controllers import (
     controller_from_spec,
     register_controller,
 )
+from ._emit import emit_function, finiteness_helpers
 from ._integrators import dynamics_function, hermite_function, rk4_function
 from ._lqr import LQRTracker, discrete_jacobians, lqr_tracker, sample_times, tv_lqr_gains
 from ._mpc import METHODS, MPCSolver, MPCTracker, mpc_tracker
 from ._riccati import StageQP, dare_gains, riccati_gains
 from ._lowering import PARALLEL_ROWS, clear_caches, generic_function, reference_function
+from ._precision import PRECISIONS, Precision, precision_of
 from ._protocols import Controller, StatefulController
 from ._range import ABSORBING, checked_instructions, commanded_memory, range_operands
 
@@ -74,6 +79,8 @@ __all__ = [
     "LQRTracker",
     "METHODS",
     "MPCSolver",
+    "PRECISIONS",
+    "Precision",
     "MPCTracker",
     "PoseController",
     "StatefulCompiledLaw",
@@ -92,12 +99,15 @@ __all__ = [
     "dare_gains",
     "discrete_jacobians",
     "dynamics_function",
+    "emit_function",
     "find_compiler",
+    "finiteness_helpers",
     "generic_function",
     "hermite_function",
     "load_shared",
     "lqr_tracker",
     "mpc_tracker",
+    "precision_of",
     "range_operands",
     "reference_function",
     "register_controller",

@@ -35,7 +35,6 @@ pieces with flatctl's own emitter (:attr:`MPCTracker.solver`).
 
 from __future__ import annotations
 
-import functools
 import math
 import warnings
 from collections.abc import Mapping
@@ -48,6 +47,7 @@ from ..errors import CallError, CodegenError, InputError, ModelError
 from ..laws import COUNTERS, PredictiveLaw, predictive_law
 from ..symbolic import System, plain_number
 from . import _build as cbuild
+from . import _mpc_c
 from ._integrators import rk4_function
 from ._lqr import _check_reference, _uniform_step, discrete_jacobians
 from ._riccati import StageQP, riccati_gains
@@ -111,6 +111,23 @@ class MPCSolver:
         law, (il, _), (ih, _) = self.law, self.qp.lower, self.qp.upper
         return {"nx": law.nx, "nu": law.nu, "nr": len(law.reference), "nm": len(law.memory),
                 "nz": law.nz, "nl": int(il.size), "nh": int(ih.size), "nd": self.qp.nd}
+
+    # ------------------------------------------------------------ C (flatctl's emitter)
+    def c_pieces(self, name: str, prec) -> list[str]:
+        """The static C functions of the pieces (:mod:`flatctl.compile._mpc_c`)."""
+        return _mpc_c.solver_pieces(self, name, prec)
+
+    def c_loop(self, name: str, indent: str = "    ") -> list[str]:
+        """The C lines of the step's QPs, the loop of :meth:`step_function`."""
+        return _mpc_c.solver_loop(self, name, indent)
+
+    def c_defines(self, name: str) -> str:
+        """``NAME_MU_TOL``, ``NAME_RES_TOL`` and (with an exit) ``NAME_EXIT_MU``."""
+        return _mpc_c.tolerances(self, name)
+
+    def c_multipliers(self, index: str) -> str:
+        """``, ll[index], lu[index]`` for the multiplier arrays the problem has."""
+        return _mpc_c.multipliers(self, index)
 
     def guarded_iteration(self) -> ca.Function:
         """``(done, z, ll, lu, mu, res, d) -> (z, ll, lu, mu, res)``: the iteration when
@@ -267,12 +284,15 @@ def _terminal(sys: System, terminal) -> np.ndarray:
     return P
 
 
-@functools.lru_cache(maxsize=16)
-def _native(step: ca.Function, stem: str):
-    """The step function as C in a cached shared library, loaded as a CasADi external."""
-    source = cbuild.casadi_source([step], f"{stem}_")
-    path = cbuild.build_shared(source, stem)
-    return ca.external(step.name(), str(path))
+#: The exported name of the native step (one per library: each tracker loads its own).
+NATIVE_NAME = "flatctl_mpc_step"
+
+
+def _native(solver: MPCSolver) -> ca.Function:
+    """The step as the emitter's C (:func:`flatctl.compile._mpc_c.native_source`) in a
+    cached shared library, loaded as a CasADi external."""
+    path = cbuild.build_shared(_mpc_c.native_source(solver, NATIVE_NAME), "flatctl_mpc")
+    return ca.external(NATIVE_NAME, str(path))
 
 
 class MPCTracker:
@@ -344,7 +364,7 @@ class MPCTracker:
         if backend == "vm" or (backend == "auto" and cbuild.find_compiler() is None):
             return self._mx, "vm"
         try:
-            return _native(self._mx, "flatctl_mpc"), "c"
+            return _native(self._solver), "c"
         except CodegenError as exc:
             if backend == "c":
                 raise
@@ -392,8 +412,15 @@ class MPCTracker:
 
     @property
     def function(self) -> ca.Function:
-        """``(x, r, m, dt) -> (u, m_next)``."""
+        """``(x, r, m, dt) -> (u, m_next)``: the native C (flatctl's emitter, loaded as a
+        CasADi external) or, without a compiler, :attr:`vm_function`."""
         return self._function
+
+    @property
+    def vm_function(self) -> ca.Function:
+        """The same step as CasADi's MX function of the SX pieces, run in CasADi's VM:
+        the reference the native and the generated C are checked against."""
+        return self._mx
 
     @property
     def default_reference(self) -> np.ndarray | None:

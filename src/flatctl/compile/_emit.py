@@ -23,11 +23,11 @@ from collections.abc import Callable, Sequence
 
 import casadi as ca
 
-from ..compile import checked_instructions
 from ..errors import CodegenError
 from ._precision import Precision
+from ._range import checked_instructions
 
-__all__ = ["emit_function"]
+__all__ = ["emit_function", "finiteness_helpers"]
 
 _UNARY_LIBM = {
     ca.OP_SQRT: "sqrt", ca.OP_SIN: "sin", ca.OP_COS: "cos", ca.OP_TAN: "tan",
@@ -154,3 +154,22 @@ def emit_function(fn: ca.Function, *, name: str, function: str, signature: str,
     text = (f"static int {function}({signature})\n{{\n" + "\n".join(unused + body)
             + "\n  return bad;\n}\n")
     return text, uses_nan
+
+
+def finiteness_helpers(name: str, prec: Precision, *, vectors: bool, nan: bool) -> str:
+    """``NAME_bad`` (one value), ``NAME_bad_n`` (an array) and ``NAME_nan``: finiteness
+    by the exponent bits through memcpy, which -ffast-math / -ffinite-math-only cannot
+    fold away (``isfinite`` they may)."""
+    t, u = prec.ctype, prec.uint
+    text = (f"/* 1 when v is NaN or infinite: all exponent bits set. A bit test, not isfinite(),\n"
+            f"   so that -ffast-math / -ffinite-math-only cannot remove it. */\n"
+            f"static int {name}_bad({t} v)\n{{\n  {u} bits;\n  memcpy(&bits, &v, sizeof bits);\n"
+            f"  return (bits & {prec.exponent_mask}) == {prec.exponent_mask};\n}}\n")
+    if vectors:
+        text += (f"\nstatic int {name}_bad_n(const {t} *v, int n)\n{{\n  int i, bad = 0;\n"
+                 f"  for (i = 0; i < n; ++i) bad |= {name}_bad(v[i]);\n  return bad;\n}}\n")
+    if nan:
+        text += (f"\n/* A quiet NaN from its bits (a branch the law leaves undefined). */\n"
+                 f"static {t} {name}_nan(void)\n{{\n  const {u} bits = {prec.quiet_nan};\n"
+                 f"  {t} v;\n  memcpy(&v, &bits, sizeof v);\n  return v;\n}}\n")
+    return text
