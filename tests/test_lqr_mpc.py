@@ -328,10 +328,12 @@ def test_lqr_c_equals_python(eu, course, tmp_path):
 
 
 @needs_cc
-@pytest.mark.parametrize("early_exit", [True, False])
-def test_mpc_c_equals_python_and_its_selftest_passes(pendulum, tmp_path, early_exit):
+@pytest.mark.parametrize(("early_exit", "bounds"), [(True, {"tau": (-4, 4)}),
+                                                    (False, {"tau": (-4, 4)}),
+                                                    (True, {}), (True, {"om": (-3, 5)})])
+def test_mpc_c_equals_python_and_its_selftest_passes(pendulum, tmp_path, early_exit, bounds):
     sys, traj, _ = pendulum
-    mpc = mpc_tracker(sys, traj, [10, 1], [0.1], N=10, dt=0.05, bounds={"tau": (-4, 4)},
+    mpc = mpc_tracker(sys, traj, [10, 1], [0.1], N=10, dt=0.05, bounds=bounds,
                       backend="vm", early_exit=early_exit)
     out = generate_c(mpc, tmp_path, "pend_mpc")
     assert out.entry_points == ("pend_mpc_step",)
@@ -353,12 +355,12 @@ def test_mpc_c_equals_python_and_its_selftest_passes(pendulum, tmp_path, early_e
 
 
 @needs_cc
-def test_mpc_native_step_equals_the_vm(pendulum):
+@pytest.mark.parametrize("bounds", [{"tau": (-4, 4)}, {}, {"om": (-3, 5)}])
+def test_mpc_native_step_equals_the_vm(pendulum, bounds):
     sys, traj, _ = pendulum
-    vm = mpc_tracker(sys, traj, [10, 1], [0.1], N=10, dt=0.05, bounds={"tau": (-4, 4)},
-                     backend="vm")
-    c = mpc_tracker(sys, traj, [10, 1], [0.1], N=10, dt=0.05, bounds={"tau": (-4, 4)},
-                    backend="c")
+    vm = mpc_tracker(sys, traj, [10, 1], [0.1], N=10, dt=0.05, bounds=bounds, backend="vm")
+    # backend="c" raises when the C does not build (no silent fallback to the VM)
+    c = mpc_tracker(sys, traj, [10, 1], [0.1], N=10, dt=0.05, bounds=bounds, backend="c")
     assert c.backend == "c"
     rows = vm.reference_rows(None, np.arange(20) * 0.05)
     x = np.array([0.2, 0.0])

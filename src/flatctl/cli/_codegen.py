@@ -8,6 +8,8 @@ course controllers) and ``FILE.toml`` with ``--law`` (:mod:`flatctl.cli._laws`).
 
 from __future__ import annotations
 
+import math
+
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -125,14 +127,15 @@ def codegen_report(kind: str, out, *, name: str | None = None, force: bool = Fal
 
 # ---------------------------------------------------------------- the command
 _OPTIONAL = ("k1", "k2", "k3", "rho_eps", "saturation", "v_max", "omega_max", "kp", "kd",
-             "poles", "v_min", "a_max", "law", "param")
+             "poles", "v_min", "a_max", "law", "param", "dt")
 _ALLOWED = {
     "pose": {"k1", "k2", "k3", "rho_eps", "saturation", "v_max", "omega_max"},
     "tracker": {"kp", "kd", "poles", "v_min", "a_max", "omega_max", "v_max"},
     "file": {"law", "param"},
 }
 _REASONS = {"law": "--law chooses the controller of a model file",
-            "param": "the course controllers have no model parameters"}
+            "param": "the course controllers have no model parameters",
+            "dt": "--dt is the sample time of --law lqr and --law mpc, which sample"}
 
 
 def _numbers(text: str | None, what: str):
@@ -175,9 +178,13 @@ def _course_options(args) -> dict:
 def _file_outcome(args, sys_, model) -> CodegenOutcome:
     from ..codegen import generate_c, verify_c
     spec = choose_law(model, args.law)
-    refuse_inapplicable(args, _ALLOWED["file"] | spec.options,
+    sampled = {"dt"} if spec.name in ("lqr", "mpc") else set()
+    refuse_inapplicable(args, _ALLOWED["file"] | spec.options | sampled,
                         f"codegen {Path(args.target).name} --law {spec.name}",
                         (*_OPTIONAL, *LAW_OPTIONS), _REASONS)
+    if args.dt is not None and not (math.isfinite(args.dt) and args.dt > 0):
+        raise UsageError(f"--dt must be a finite number > 0 (s); got {args.dt}. Fix: e.g. "
+                         "--dt 0.1.")
     values = resolve_params(sys_, model, args.param)
     built = spec.build(LawContext(model, args, values, "codegen"))
     name = args.name or c_name(sys_.name, spec.name)
@@ -216,8 +223,9 @@ def register(sub) -> None:
         "  pose       the pose law (3.11) with --k1 .. --rho-eps\n"
         "  tracker    the course's flatness tracker (3.4) and its kinematic form, gains\n"
         "             from --kp/--kd or --poles\n"
-        "  FILE.toml  a model file's controller: --law lyapunov or --law tracker (gains\n"
-        "             from --poles or --kp/--kd), with --param values")
+        "  FILE.toml  a model file's controller: --law lyapunov, --law tracker (gains\n"
+        "             from --poles or --kp/--kd), --law lqr or --law mpc (--Q, --R,\n"
+        "             --horizon, --dt), with --param values")
     p.add_argument("target", metavar="TARGET", help="'pose', 'tracker' or a model file "
                    "FILE.toml")
     p.add_argument("--out", required=True, help="output directory (created if missing)")
@@ -249,6 +257,9 @@ def register(sub) -> None:
                    help="FILE: a parameter value (repeatable; wins over the file's "
                    "[parameters])")
     add_law_options(p, reference=False)
+    p.add_argument("--dt", type=float, default=None,
+                   help="FILE.toml --law lqr|mpc: the sample time of the gains and of the "
+                   "prediction, s (default 0.1)")
     p.add_argument("--force", action="store_true", help="overwrite existing files")
     p.add_argument("--check", action="store_true", help="build and compare C with Python")
     p.add_argument("--json", action="store_true", help="print one JSON object")

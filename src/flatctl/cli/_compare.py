@@ -4,7 +4,8 @@
 |a| <= 0.5, |omega| <= 1, noise std sqrt(0.2), dt = 0.1 -- with open loop, the flatness
 tracker (k_p = k_d = 2), the time-varying LQR and the MPC (RTI, horizon ``--horizon``);
 ``flatctl compare FILE.toml`` does the same for a model file: the reference of its
-``[plan]`` (its bounds on inputs become the trackers' bounds; ``--param`` values), open
+``[plan]`` (its input bounds clip the flatness tracker and the TV-LQR, and all its bounds,
+inputs and states, are the MPC's constraints; ``--param`` values), open
 loop, the flatness tracker of its ``[flatness]`` outputs when it has them (``--poles``,
 default -1 +- 1j per order-2 output, the course's k_p = k_d = 2, and -1 repeated for other
 orders; its inputs clipped to the plan's bounds), TV-LQR and MPC. ``--json`` prints
@@ -21,6 +22,7 @@ from pathlib import Path
 from ._common import EXIT_OK, UsageError, emit, load_system_arg, parse_floats
 from ._edges import check_output_file
 from ._laws import pole_sets
+from ._trackers import input_bounds
 
 __all__ = ["cmd_compare", "default_poles", "register"]
 
@@ -86,9 +88,9 @@ def _model_file(args, sys_, model):
     from ._params import resolve_params
     values = resolve_params(sys_, model, args.param)
     reference = planned_reference(model, values, "compare")
-    bounds = {k: v for k, v in dict(model.plan.bounds).items() if k in sys_.input_names}
+    bounds = dict(model.plan.bounds)          # the MPC's constraints: inputs and states
     params = {p: float(values[p]) for p in sys_.parameter_names}
-    flat = _flatness_tracker(args, model, values, bounds)
+    flat = _flatness_tracker(args, model, values, input_bounds(sys_, bounds))
     extra = {} if flat is None else {"flatness": flat}
     return sys_, reference, bounds, extra, params, None, None
 
@@ -118,7 +120,8 @@ def cmd_compare(args) -> int:
     Q = _weights(args.Q, sys_.nstates, "--Q", q)
     R = _weights(args.R, sys_.ninputs, "--R", r)
     trackers = {"open loop": None, **extra,
-                "tv-lqr": lqr_tracker(sys_, ref, Q, R, dt=args.dt, bounds=bounds),
+                "tv-lqr": lqr_tracker(sys_, ref, Q, R, dt=args.dt,
+                                      bounds=input_bounds(sys_, bounds)),
                 "mpc": mpc_tracker(sys_, ref, Q, R, N=args.horizon, dt=args.dt, bounds=bounds,
                                    params=list(params.values()) or None)}
     cmp = compare_trackers(sys_, ref, trackers, noise_std=args.noise,

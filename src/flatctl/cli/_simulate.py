@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 import sys
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -334,8 +335,16 @@ def _simulate_file(args, kind: str, sys_, model):
         tf = reference.tf if args.tf is None else args.tf
         _check_times(tf, args.dt)
         x0 = reference.states[:, 0]
-    res = simulate(sys_, built.controller, x0, tf=tf, dt=args.dt, reference=reference,
-                   noise_std=args.noise, seed=args.seed, params=built.plant_params)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", RuntimeWarning)
+        res = simulate(sys_, built.controller, x0, tf=tf, dt=args.dt, reference=reference,
+                       noise_std=args.noise, seed=args.seed, params=built.plant_params)
+    for w in caught:         # the library's warnings in the command's words and flags
+        text = str(w.message)
+        if "QPs of the MPC were not solved" in text:
+            text = text.split(" Fix:")[0] + (" Fix: a longer --horizon, a start nearer the "
+                                             "reference, less --noise or looser bounds.")
+        warn("simulate", text)
     _after_run(res, args, tf, reference)
     if args.plot:
         from ..plot import plot_paths, plot_states
@@ -345,6 +354,9 @@ def _simulate_file(args, kind: str, sys_, model):
             plot_states(res, path=args.plot, overwrite=args.force)
     data = {**res.to_json(), "law": kind, "controller": built.controller.law.name,
             "params": built.plant_params}
+    from ..laws import COUNTERS
+    if res.memory is not None and tuple(built.controller.law.memory_names[-3:]) == COUNTERS:
+        data["qp_fails"], data["clips"] = int(res.memory[-2, -1]), int(res.memory[-1, -1])
     if reference is not None:
         data["reference_tf"] = reference.tf
     return data, _report(res, built.notes), EXIT_OK

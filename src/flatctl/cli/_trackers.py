@@ -2,7 +2,9 @@
 
 Both follow the reference of the file's ``[plan]`` (or ``--reference``), like ``--law
 tracker``; ``--Q`` and ``--R`` are the diagonal weights (default 1), ``--horizon`` the MPC's
-N (default 20), and the input bounds of the plan become the trackers' bounds. The MPC
+N (default 20). The plan's input bounds clip the TV-LQR; the MPC takes all of the plan's
+bounds, inputs and states, as the constraints of its QPs (a state bound from x_1 on, as
+:func:`flatctl.compile.mpc_tracker` does). The MPC
 predicts with the run's ``--dt`` (``codegen``: ``--dt``, default 0.1).
 
 :mod:`flatctl.cli._laws` merges :data:`TRACKER_LAWS` into its registry and adds
@@ -15,7 +17,7 @@ from ._common import UsageError, parse_floats
 from ._laws import Built, LawContext, LawSpec
 from ._params import require_params
 
-__all__ = ["TRACKER_LAWS", "add_tracker_options"]
+__all__ = ["TRACKER_LAWS", "add_tracker_options", "input_bounds"]
 
 
 def _diagonal(text, n: int, flag: str) -> list[float]:
@@ -37,17 +39,21 @@ def _setup(ctx: LawContext):
                  if getattr(args, "reference", None) else
                  planned_reference(model, ctx.values, ctx.command))
     plant = require_params(sys_, ctx.values, ctx.command)
-    bounds = {k: v for k, v in dict(model.plan.bounds if model.plan else {}).items()
-              if k in sys_.input_names}
+    bounds = dict(model.plan.bounds if model.plan else {})
     Q = _diagonal(getattr(args, "Q", None), sys_.nstates, "--Q")
     R = _diagonal(getattr(args, "R", None), sys_.ninputs, "--R")
     return sys_, reference, plant, bounds, Q, R, float(getattr(args, "dt", 0.1) or 0.1)
 
 
+def input_bounds(sys_, bounds: dict) -> dict:
+    """The input entries of a plan's bounds (what a law that clips can honour)."""
+    return {k: v for k, v in bounds.items() if k in sys_.input_names}
+
+
 def _lqr(ctx: LawContext) -> Built:
     from ..compile import lqr_tracker
     sys_, reference, plant, bounds, Q, R, dt = _setup(ctx)
-    trk = lqr_tracker(sys_, reference, Q, R, dt=dt, bounds=bounds)
+    trk = lqr_tracker(sys_, reference, Q, R, dt=dt, bounds=input_bounds(sys_, bounds))
     return Built(trk, plant, (f"law: time-varying LQR along the planned reference, Q = "
                               f"diag{tuple(Q)}, R = diag{tuple(R)}, gains at dt = {dt:g} s "
                               "(passed in with the reference row)",))
@@ -62,8 +68,8 @@ def _mpc(ctx: LawContext) -> Built:
     N = 20 if given is None else int(given)
     trk = mpc_tracker(sys_, reference, Q, R, N=N, dt=dt, bounds=bounds,
                       params=list(plant.values()) or None)
-    return Built(trk, plant, (f"law: nonlinear MPC (RTI), N = {N} steps of {dt:g} s, bounds "
-                              f"{bounds}",))
+    return Built(trk, plant, (f"law: nonlinear MPC (RTI), N = {N} steps of {dt:g} s, "
+                              f"constraints {bounds} (inputs and states, from the plan)",))
 
 
 #: The tracker families of section 3.1 as ``--law`` entries.

@@ -442,9 +442,9 @@ def verify_solver_c(directory, name: str, controller, *, n_random: int = 400, se
         return VerifyReport(name, (controller.law.name,), float(err.max()), float(rel.max()),
                             float(scaled.max()), len(X), len(vec), compiler_name, used,
                             not failures, worst, tuple(failures[:10]),
-                            reference="the Python MPCTracker (CasADi)",
-                            tolerance={"atol_scaled": SOLVER_ATOL},
-                            n_refused=int((codes != _CODE["OK"]).sum()))
+                            reference="the Python MPCTracker (its MX step in CasADi's VM)",
+                            tolerance={"atol_scaled": SOLVER_ATOL}, n_refused=len(vec),
+                            n_fallback=int((codes == _CODE["ERR_SOLVER"]).sum()))
     finally:
         if temp is not None:
             temp.cleanup()

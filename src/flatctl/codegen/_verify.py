@@ -88,6 +88,8 @@ class VerifyReport:
     n_refused: int = 0
     n_ill_conditioned: int = 0
     n_law_nonfinite: int = 0
+    #: rows where the C returned a solver's documented fallback (an MPC's ERR_SOLVER)
+    n_fallback: int = 0
 
     def __post_init__(self):
         if self.passed and self.failures:
@@ -101,7 +103,8 @@ class VerifyReport:
             "max_range_error": self.max_range_error, "n_points": self.n_points,
             "n_edge": self.n_edge, "n_refused": self.n_refused,
             "n_ill_conditioned": self.n_ill_conditioned,
-            "n_law_nonfinite": self.n_law_nonfinite, "compiler": self.compiler,
+            "n_law_nonfinite": self.n_law_nonfinite, "n_fallback": self.n_fallback,
+            "compiler": self.compiler,
             "flags": list(self.flags), "worst_input": self.worst_input,
             "failures": list(self.failures), "reference": self.reference,
             "tolerance": dict(self.tolerance)})
@@ -114,7 +117,9 @@ class VerifyReport:
                 f"{self.precision})")
 
     def report(self) -> str:
-        tol = (f"{ATOL:g} + {RTOL:g}*|u|" if self.precision == "double" else
+        tol = (f"{self.tolerance['atol_scaled']:g}*max(1,|p|)"
+               if "atol_scaled" in self.tolerance else
+               f"{ATOL:g} + {RTOL:g}*|u|" if self.precision == "double" else
                f"{FLOAT_RANGE_TOL:g} of each output's range")
         lines = [f"verify {self.name}: {'PASSED' if self.passed else 'FAILED'} "
                  f"({', '.join(self.laws)}; {self.precision})",
@@ -128,6 +133,10 @@ class VerifyReport:
                  f"{self.n_law_nonfinite} in the operating range where the law itself has no "
                  "finite command",
                  f"  compiler {self.compiler} {' '.join(self.flags)}"]
+        if self.n_fallback:
+            lines.insert(-1, f"  {self.n_fallback} rows where the QP was not solved: C and "
+                             "Python both gave the documented fallback (the previous plan's "
+                             "input), checked like the others")
         if self.worst_input:
             lines.append(f"  worst input: {self.worst_input}")
         lines += [f"  FAIL {f}" for f in self.failures]

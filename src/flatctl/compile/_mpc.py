@@ -328,11 +328,15 @@ class MPCTracker:
             raise ModelError(f"method must be one of {METHODS}; got {method!r}. Fix: 'rti' "
                              "(one QP per step) or 'sqp' (iterated).")
         for label, value in (("iterations", iterations), ("sqp_iterations", sqp_iterations)):
-            if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= 100:
-                raise ModelError(f"{label} must be an integer in 1..100; got {value!r}.")
+            if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)) \
+                    or not 1 <= value <= 100:
+                default = ITERATIONS if label == "iterations" else SQP_ITERATIONS
+                raise ModelError(f"{label} must be an integer in 1..100; got {value!r}. Fix: "
+                                 f"e.g. {label}={default}.")
+        iterations, sqp_iterations = int(iterations), int(sqp_iterations)
         if backend not in ("auto", "c", "vm"):
             raise ModelError(f"backend must be one of ('auto', 'c', 'vm'); got {backend!r}.")
-        if not isinstance(early_exit, bool):
+        if not isinstance(early_exit, (bool, np.bool_)):
             raise ModelError(f"early_exit must be True or False; got {early_exit!r}. Fix: "
                              "True (stop a QP once solved) or False (always `iterations`).")
         self._law = predictive_law(sys, Q, R, N=N, dt=dt, bounds=bounds, outputs=outputs)

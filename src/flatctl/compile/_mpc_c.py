@@ -46,8 +46,9 @@ def solver_pieces(solver, name: str, prec: Precision) -> list[str]:
             inputs.append(element(label, size == -1))
             arguments.append(label)
         names = []
-        for label, size in outs:
-            args.append(f"{t} {label}[{max(size, 1)}]")
+        for label, size in outs:      # an empty output (no bound, no multiplier): no argument
+            if size:
+                args.append(f"{t} {label}[{size}]")
             names.append(label)
         text, _ = emit_function(fn, name=name, function=f"{name}_{suffix}",
                                 signature=", ".join(args), inputs=inputs,
