@@ -19,10 +19,10 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from ._common import EXIT_OK, UsageError, emit, load_system_arg, parse_floats
+from ._common import EXIT_OK, UsageError, emit, load_system_arg
 from ._edges import check_output_file
 from ._laws import pole_sets
-from ._trackers import input_bounds
+from ._trackers import diagonal_weights, input_bounds
 
 __all__ = ["cmd_compare", "default_poles", "register"]
 
@@ -30,18 +30,6 @@ __all__ = ["cmd_compare", "default_poles", "register"]
 COURSE_Q, COURSE_R = "10,10,1,1", "1,1"
 COURSE_BOUNDS = {"a": (-0.5, 0.5), "omega": (-1.0, 1.0)}
 DEFAULT_NOISE = math.sqrt(0.2)
-
-
-def _weights(text: str | None, n: int, what: str, default: str | None) -> list[float]:
-    if text is None:
-        text = default if default is not None else ",".join(["1"] * n)
-    values = parse_floats(text, what)
-    if len(values) == 1:
-        values = values * n
-    if len(values) != n or min(values) < 0:
-        raise UsageError(f"{what} takes {n} diagonal entries >= 0 (or one for all); got "
-                         f"{text!r}. Fix: e.g. {what} {','.join(['1'] * n)}.")
-    return values
 
 
 def _course(args):
@@ -99,9 +87,10 @@ def cmd_compare(args) -> int:
     from ..compile import lqr_tracker, mpc_tracker
     from ..sim import compare_trackers
     if args.seeds < 1:
-        raise UsageError(f"--seeds must be >= 1; got {args.seeds}.")
+        raise UsageError(f"--seeds must be >= 1; got {args.seeds}. Fix: e.g. --seeds 10.")
     if args.horizon < 1:
-        raise UsageError(f"--horizon must be >= 1 (steps); got {args.horizon}.")
+        raise UsageError(f"--horizon must be >= 1 (steps); got {args.horizon}. Fix: e.g. "
+                         "--horizon 20.")
     if not (args.dt > 0 and math.isfinite(args.dt)):
         raise UsageError(f"--dt must be a finite number > 0 (s); got {args.dt}.")
     if not (args.noise >= 0 and math.isfinite(args.noise)):
@@ -117,8 +106,8 @@ def cmd_compare(args) -> int:
                              f"section (the reference); got {args.target!r}. Fix: add [plan] "
                              "with x0, xf, bounds, N (and tf).")
         sys_, ref, bounds, extra, params, q, r = _model_file(args, sys_, model)
-    Q = _weights(args.Q, sys_.nstates, "--Q", q)
-    R = _weights(args.R, sys_.ninputs, "--R", r)
+    Q = diagonal_weights(args.Q if args.Q is not None else q, sys_.nstates, "--Q")
+    R = diagonal_weights(args.R if args.R is not None else r, sys_.ninputs, "--R")
     trackers = {"open loop": None, **extra,
                 "tv-lqr": lqr_tracker(sys_, ref, Q, R, dt=args.dt,
                                       bounds=input_bounds(sys_, bounds)),

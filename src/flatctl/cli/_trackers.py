@@ -17,16 +17,19 @@ from ._common import UsageError, parse_floats
 from ._laws import Built, LawContext, LawSpec
 from ._params import require_params
 
-__all__ = ["TRACKER_LAWS", "add_tracker_options", "input_bounds"]
+__all__ = ["TRACKER_LAWS", "add_tracker_options", "diagonal_weights", "input_bounds"]
 
 
-def _diagonal(text, n: int, flag: str) -> list[float]:
+def diagonal_weights(text, n: int, flag: str) -> list[float]:
+    """``--Q``/``--R``: n diagonal weights (one for all; none: all 1), Q >= 0, R > 0."""
     values = parse_floats(text, flag) if text else [1.0]
     if len(values) == 1:
         values = values * n
-    if len(values) != n or min(values) < 0:
-        raise UsageError(f"{flag} takes {n} diagonal weights >= 0 (or one for all); got "
-                         f"{text!r}.")
+    positive = flag == "--R"          # R > 0 (the Riccati recursion divides by it), Q >= 0
+    if len(values) != n or min(values) < 0 or (positive and min(values) <= 0):
+        raise UsageError(f"{flag} takes {n} diagonal weights {'> 0' if positive else '>= 0'} "
+                         f"(or one for all); got {text!r}. Fix: e.g. {flag} "
+                         f"{','.join(['1'] * n)}.")
     return values
 
 
@@ -40,8 +43,8 @@ def _setup(ctx: LawContext):
                  planned_reference(model, ctx.values, ctx.command))
     plant = require_params(sys_, ctx.values, ctx.command)
     bounds = dict(model.plan.bounds if model.plan else {})
-    Q = _diagonal(getattr(args, "Q", None), sys_.nstates, "--Q")
-    R = _diagonal(getattr(args, "R", None), sys_.ninputs, "--R")
+    Q = diagonal_weights(getattr(args, "Q", None), sys_.nstates, "--Q")
+    R = diagonal_weights(getattr(args, "R", None), sys_.ninputs, "--R")
     return sys_, reference, plant, bounds, Q, R, float(getattr(args, "dt", 0.1) or 0.1)
 
 

@@ -58,11 +58,15 @@ def _weight(value, n: int, what: str) -> np.ndarray:
         arr = np.full(n, float(arr))
     if arr.ndim == 1:
         arr = np.diag(arr) if arr.size == n else arr
-    if arr.shape != (n, n) or not np.all(np.isfinite(arr)):
-        raise ModelError(f"{what} must be {n} x {n} (or {n} diagonal entries), finite; got "
-                         f"shape {arr.shape}. Fix: e.g. {what}=[{', '.join(['1'] * n)}].")
+    example = f"{what}=[{', '.join(['1'] * n)}]"
+    if arr.shape != (n, n):
+        raise ModelError(f"{what} must be {n} x {n} (or {n} diagonal entries); got shape "
+                         f"{arr.shape}. Fix: e.g. {example}.")
+    if not np.all(np.isfinite(arr)):
+        raise ModelError(f"{what} must be finite; got {arr.tolist()}. Fix: e.g. {example}.")
     if not np.allclose(arr, arr.T):
-        raise ModelError(f"{what} must be symmetric; got {arr.tolist()}.")
+        raise ModelError(f"{what} must be symmetric; got {arr.tolist()}. Fix: e.g. "
+                         f"{example}, or (M + M') / 2.")
     return arr
 
 
@@ -71,11 +75,12 @@ def check_weights(sys: System, Q, R) -> tuple[np.ndarray, np.ndarray]:
     Qm, Rm = _weight(Q, sys.nstates, "Q"), _weight(R, sys.ninputs, "R")
     if np.linalg.eigvalsh(Qm).min() < -1e-12:
         raise ModelError(f"Q must be positive semidefinite; its eigenvalues are "
-                         f"{np.linalg.eigvalsh(Qm).round(6).tolist()}.")
+                         f"{np.linalg.eigvalsh(Qm).round(6).tolist()}. Fix: weights >= 0, "
+                         f"e.g. Q=[{', '.join(['1'] * sys.nstates)}].")
     if np.linalg.eigvalsh(Rm).min() <= 0:
         raise ModelError(f"R must be positive definite (the Riccati recursion divides by "
                          f"R + B'PB); its eigenvalues are {np.linalg.eigvalsh(Rm).tolist()}. "
-                         "Fix: e.g. R=[1, 1].")
+                         f"Fix: weights > 0, e.g. R=[{', '.join(['1'] * sys.ninputs)}].")
     return Qm, Rm
 
 
@@ -101,7 +106,9 @@ def _bounds(sys: System, bounds) -> tuple[np.ndarray, np.ndarray, np.ndarray, np
             a = -math.inf if a is None else float(a)
             b = math.inf if b is None else float(b)
             if math.isnan(a) or math.isnan(b) or not a < b:
-                raise ModelError(f"bounds[{n!r}] = {bounds[n]!r} must satisfy lo < hi.")
+                raise ModelError(f"bounds[{n!r}] = {bounds[n]!r} must satisfy lo < hi. Fix: "
+                                 f"e.g. bounds={{{n!r}: (-1.0, 1.0)}}, or None for an open "
+                                 "side.")
             lo[i], hi[i] = a, b
         out += [lo, hi]
     return out[0], out[1], out[2], out[3]
