@@ -104,7 +104,8 @@ def _constant(value: float, prec: Precision, name: str) -> str:
 
 def emit_function(fn: ca.Function, *, name: str, function: str, signature: str,
                   inputs: Sequence[Callable[[int], str]], arguments: Sequence[str | None],
-                  outputs: Sequence[str], prec: Precision) -> tuple[str, bool]:
+                  outputs: Sequence[str], prec: Precision,
+                  checks: bool = True) -> tuple[str, bool]:
     """``(C text, uses_nan)`` of ``static int FUNCTION(SIGNATURE)`` evaluating ``fn``.
 
     ``inputs[i](nz)`` is the C expression of entry ``nz`` of input ``i`` (an array
@@ -113,13 +114,16 @@ def emit_function(fn: ca.Function, *, name: str, function: str, signature: str,
     ``(void)`` when the law does not read it; ``outputs[i]`` names the array output ``i``
     is written to. The function returns 0, or 1 when a checked intermediate or an output
     is not finite (the outputs are written either way; the caller discards them).
+    ``checks=False`` leaves the tests out (it returns 0): for a piece whose caller tests
+    what it finally uses itself (the MPC's iterations, whose iterate is tested once at
+    the end) -- a quarter of the iteration's instructions.
     ``uses_nan`` tells the caller to define ``NAME_nan()`` (a Piecewise without a
     default branch holds NaN there).
     """
     checked = checked_instructions(fn)
     held: dict[int, str] = {}             # work slot -> C atom holding its value now
     power: dict[int, float] = {}          # work slot -> constant value, if any
-    body = ["  int bad = 0;"]
+    body = ["  int bad = 0;"] if checks else []
     written: list[str] = []
     read: set[int] = set()
     uses_nan = False
@@ -147,12 +151,13 @@ def emit_function(fn: ca.Function, *, name: str, function: str, signature: str,
         body.append(f"  const {prec.ctype} {var} = {rhs};")
         held[res[0]] = var
         power.pop(res[0], None)
-        if k in checked:
+        if checks and k in checked:
             body.append(f"  bad |= {name}_bad({var});")
-    body += [f"  bad |= {name}_bad({target});" for target in written]
+    if checks:
+        body += [f"  bad |= {name}_bad({target});" for target in written]
     unused = [f"  (void){a};" for i, a in enumerate(arguments) if a and i not in read]
     text = (f"static int {function}({signature})\n{{\n" + "\n".join(unused + body)
-            + "\n  return bad;\n}\n")
+            + f"\n  return {'bad' if checks else '0'};\n}}\n")
     return text, uses_nan
 
 

@@ -26,14 +26,16 @@ __all__ = ["native_source", "solver_loop", "solver_pieces"]
 
 def solver_pieces(solver, name: str, prec: Precision) -> list[str]:
     """The static functions ``NAME_linearize``, ``NAME_start``, ``NAME_ipm``,
-    ``NAME_finish`` of the solver's SX pieces (flatctl's emitter)."""
+    ``NAME_finish`` of the solver's SX pieces (flatctl's emitter). Only ``NAME_finish``
+    tests its values (its code is the step's ERR_RANGE): the others return 0, and what
+    they leave non-finite fails the step's solved test on the iterate (the fallback)."""
     n = solver.sizes
     t = prec.ctype
 
     def element(label: str, scalar: bool) -> Callable[[int], str]:
         return (lambda nz: label) if scalar else (lambda nz: f"{label}[{nz}]")
 
-    def emit(fn, suffix, groups, outs):
+    def emit(fn, suffix, groups, outs, checks=False):
         args: list[str] = []
         inputs: list[Callable[[int], str]] = []
         arguments: list[str | None] = []
@@ -52,7 +54,8 @@ def solver_pieces(solver, name: str, prec: Precision) -> list[str]:
             names.append(label)
         text, _ = emit_function(fn, name=name, function=f"{name}_{suffix}",
                                 signature=", ".join(args), inputs=inputs,
-                                arguments=arguments, outputs=names, prec=prec)
+                                arguments=arguments, outputs=names, prec=prec,
+                                checks=checks)
         return text
     nz, nl, nh, nd = n["nz"], n["nl"], n["nh"], n["nd"]
     return [
@@ -63,7 +66,8 @@ def solver_pieces(solver, name: str, prec: Precision) -> list[str]:
         emit(solver.iteration, "ipm", [("z", nz), ("ll", nl), ("lu", nh), ("d", nd)],
              [("zo", nz), ("llo", nl), ("luo", nh), ("mu", 1), ("res", 1)]),
         emit(solver.finish, "finish", [("z", nz), ("ll", nl), ("lu", nh), ("m", n["nm"]),
-                                       ("ok", -1)], [("u", n["nu"]), ("mn", n["nm"])]),
+                                       ("ok", -1)], [("u", n["nu"]), ("mn", n["nm"])],
+             checks=True),
     ]
 
 
