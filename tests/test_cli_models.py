@@ -38,7 +38,8 @@ def test_the_registry_lists_the_laws_a_file_can_build():
     assert not LAWS["lyapunov"].tracks and LAWS["tracker"].tracks
     assert LAWS["tracker"].options == {"poles", "kp", "kd", "limit", "v_min"}
     assert LAWS["lqr"].tracks and LAWS["lqr"].options == {"Q", "R"}
-    assert LAWS["mpc"].tracks and LAWS["mpc"].options == {"Q", "R", "horizon"}
+    assert LAWS["mpc"].tracks and LAWS["mpc"].options == {"Q", "R", "horizon", "iterations",
+                                                          "fixed_iterations"}
 
 
 @pytest.mark.parametrize("law", ["lqr", "mpc"])

@@ -488,6 +488,16 @@ def test_flatctl_codegen_builds_the_mpc_for_its_dt(tmp_path, capsys):
     assert main(["codegen", str(model), "--law", "lqr", "--dt", "0", "--out",
                  str(tmp_path / "c0")]) == 2
     assert "--dt must be a finite number > 0" in capsys.readouterr().err
+    # a fixed cost for the robot: every step runs all --iterations (no early exit)
+    assert main(["codegen", str(model), "--law", "mpc", "--horizon", "5", "--iterations",
+                 "8", "--fixed-iterations", "--out", str(tmp_path / "fixed")]) == 0
+    assert "8 iterations (fixed)" in (tmp_path / "fixed" / "di2_mpc.h").read_text()
+    assert "break;" not in (tmp_path / "fixed" / "di2_mpc.c").read_text()
+    assert "break;" in (tmp_path / "c" / "di2_mpc.c").read_text()
+    capsys.readouterr()
+    assert main(["codegen", str(model), "--law", "lqr", "--iterations", "8", "--out",
+                 str(tmp_path / "c1")]) == 2
+    assert "--iterations does not apply" in capsys.readouterr().err
 
 
 def test_monte_carlo_runs_both_trackers(eu, course):

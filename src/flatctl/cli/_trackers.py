@@ -2,10 +2,12 @@
 
 Both follow the reference of the file's ``[plan]`` (or ``--reference``), like ``--law
 tracker``; ``--Q`` and ``--R`` are the diagonal weights (default 1), ``--horizon`` the MPC's
-N (default 20). The plan's input bounds clip the TV-LQR; the MPC takes all of the plan's
-bounds, inputs and states, as the constraints of its QPs (a state bound from x_1 on, as
-:func:`flatctl.compile.mpc_tracker` does). The MPC
-predicts with the run's ``--dt`` (``codegen``: ``--dt``, default 0.1).
+N (default 20), ``--iterations`` the most interior-point iterations per QP (default 10) and
+``--fixed-iterations`` runs them all at every step (``early_exit=False``). The plan's
+input bounds clip the TV-LQR; the MPC takes all of the plan's bounds, inputs and states,
+as the constraints of its QPs (a state bound from x_1 on, as
+:func:`flatctl.compile.mpc_tracker` does). The MPC predicts with the run's ``--dt``
+(``codegen``: ``--dt``, default 0.1).
 
 :mod:`flatctl.cli._laws` merges :data:`TRACKER_LAWS` into its registry and adds
 :func:`add_tracker_options` to the flags of ``--law``.
@@ -69,18 +71,29 @@ def _mpc(ctx: LawContext) -> Built:
     if given is not None and given < 1:   # never read 0 as "the default"
         raise UsageError(f"--horizon must be >= 1 (steps); got {given}. Fix: e.g. --horizon 20.")
     N = 20 if given is None else int(given)
+    iterations = getattr(ctx.args, "iterations", None)
+    if iterations is not None and not 1 <= iterations <= 100:
+        raise UsageError(f"--iterations must be in 1..100 (interior-point iterations per QP); "
+                         f"got {iterations}. Fix: e.g. --iterations 10.")
+    fixed = bool(getattr(ctx.args, "fixed_iterations", False))
     trk = mpc_tracker(sys_, reference, Q, R, N=N, dt=dt, bounds=bounds,
-                      params=list(plant.values()) or None)
+                      params=list(plant.values()) or None, early_exit=not fixed,
+                      **({} if iterations is None else {"iterations": iterations}))
+    count = trk.solver.iterations
     return Built(trk, plant, (f"law: nonlinear MPC (RTI), N = {N} steps of {dt:g} s, "
-                              f"constraints {bounds} (inputs and states, from the plan)",))
+                              f"constraints {bounds} (inputs and states, from the plan), "
+                              + (f"{count} interior-point iterations per QP (fixed)" if fixed
+                                 else f"at most {count} interior-point iterations per QP"),))
 
 
 #: The tracker families of section 3.1 as ``--law`` entries.
 TRACKER_LAWS = {
     "lqr": LawSpec("lqr", "the time-varying LQR along the planned reference (--Q, --R)",
                    frozenset({"Q", "R"}), True, _lqr),
-    "mpc": LawSpec("mpc", "nonlinear MPC along the planned reference (--Q, --R, --horizon)",
-                   frozenset({"Q", "R", "horizon"}), True, _mpc),
+    "mpc": LawSpec("mpc", "nonlinear MPC along the planned reference (--Q, --R, --horizon, "
+                   "--iterations, --fixed-iterations)",
+                   frozenset({"Q", "R", "horizon", "iterations", "fixed_iterations"}), True,
+                   _mpc),
 }
 
 
@@ -90,3 +103,8 @@ def add_tracker_options(p) -> None:
     p.add_argument("--R", default=None, help="--law lqr|mpc: input weights (diagonal)")
     p.add_argument("--horizon", type=int, default=None,
                    help="--law mpc: horizon N in steps (default 20)")
+    p.add_argument("--iterations", type=int, default=None,
+                   help="--law mpc: the most interior-point iterations per QP (default 10)")
+    p.add_argument("--fixed-iterations", action="store_true",
+                   help="--law mpc: run all --iterations at every step (a fixed cost) "
+                   "instead of stopping once the QP is solved")
