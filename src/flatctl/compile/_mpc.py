@@ -471,7 +471,11 @@ class MPCTracker:
 
     @property
     def counters(self) -> dict[str, int] | None:
-        """``{'status', 'fails', 'clips'}`` of the carried memory, or None before a step."""
+        """``{'status', 'fails', 'clips'}`` of the carried memory, or None before a step.
+
+        Only :meth:`step` advances it: :func:`flatctl.sim.simulate` runs
+        :attr:`function` and leaves the tracker as it was -- a run's counters are the
+        last column of its memory, ``res.memory[-3:, -1]`` (status, fails, clips)."""
         m = self.memory
         return None if m is None else {k: int(v) for k, v in zip(COUNTERS, m[-3:])}
 
