@@ -75,8 +75,7 @@ SOLVER_ATOL = 1e-7
 def _step_entry(solver, name: str) -> str:
     n, up = solver.sizes, name.upper()
     nz, nl, nh = n["nz"], n["nl"], n["nh"]
-    arrays = ", ".join(f"{label}[2][{size}]" for label, size in (("z", nz), ("ll", nl),
-                                                                  ("lu", nh)) if size)
+    arrays, load = solver.c_iterates("s->m")
     cur = solver.c_multipliers("cur")
     lines = [f"int {name}_step({name}_state *s, const double x[{up}_NX], "
              f"const double ref[{up}_NR], double dt, double u[{up}_NU])", "{",
@@ -88,11 +87,7 @@ def _step_entry(solver, name: str) -> str:
              f"  else if ({name}_bad_n(ref, {up}_NR)) rc = {up}_ERR_REF;",
              f"  else if ({name}_bad_n(s->m, {up}_NM)) rc = {up}_ERR_MEMORY;",
              f"  else if ({name}_bad(dt) || !(dt > 0.0)) rc = {up}_ERR_DT;", "  else {",
-             "    memcpy(z[0], s->m, sizeof z[0]);"]
-    if nl:
-        lines.append(f"    memcpy(ll[0], s->m + {nz}, sizeof ll[0]);")
-    if nh:
-        lines.append(f"    memcpy(lu[0], s->m + {nz + nl}, sizeof lu[0]);")
+             *load]
     # the loop of MPCSolver.step_function (the same lines as the tracker's native C); the
     # solved test on the exponent bits, which -ffast-math cannot fold away
     lines += [*solver.c_loop(name, "    "),

@@ -255,5 +255,7 @@ def native_batch(entry, pvec, X, R, stride, U, threads) -> int:
 def clear_caches() -> None:
     """Forget the laws' CasADi functions and the libraries loaded in this process; the
     built libraries on disk stay and are reused by the next build of the same source."""
-    for cached in (generic_function, flagged_function, native, _reference_parts):
+    from ._mpc import _native_loaded    # the MPC's native steps (imported here: no cycle)
+    for cached in (generic_function, flagged_function, native, _reference_parts,
+                   _native_loaded):
         cached.cache_clear()

@@ -35,10 +35,12 @@ pieces with flatctl's own emitter (:attr:`MPCTracker.solver`).
 
 from __future__ import annotations
 
+import functools
+import hashlib
 import math
 import warnings
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
@@ -89,7 +91,7 @@ class MPCSolver:
     """The SX pieces of one MPC step (see the module) and how they are composed.
 
     ``linearize(z_bar, x, r) -> d``, ``start(z, ll, lu) -> (z, ll, lu)``,
-    ``iteration(z, ll, lu, d) -> (z, ll, lu, mu, res)``, ``residual(z, d) -> res``,
+    ``iteration(z, ll, lu, d) -> (z, ll, lu, mu, res)``,
     ``finish(z, ll, lu, m, ok) -> (u, m_next)``; at most ``iterations`` interior-point
     iterations per QP (exactly that many when ``exit_mu`` is None), ``outer`` QPs per
     step (1 for RTI).
@@ -100,7 +102,6 @@ class MPCSolver:
     linearize: ca.Function
     start: ca.Function
     iteration: ca.Function
-    residual: ca.Function
     finish: ca.Function
     iterations: int
     outer: int
@@ -129,6 +130,11 @@ class MPCSolver:
         """``, ll[index], lu[index]`` for the multiplier arrays the problem has."""
         return _mpc_c.multipliers(self, index)
 
+    def c_iterates(self, memory: str, indent: str = "    ") -> tuple[str, list[str]]:
+        """(the two iterates' arrays to declare as double, the lines loading the first
+        from the carried memory ``memory``)."""
+        return _mpc_c.iterate_arrays(self), _mpc_c.load_iterate(self, memory, indent)
+
     def guarded_iteration(self) -> ca.Function:
         """``(done, z, ll, lu, mu, res, d) -> (z, ll, lu, mu, res)``: the iteration when
         ``done`` is 0, the iterate unchanged when 1 (a CasADi conditional: in C a branch,
@@ -155,14 +161,13 @@ class MPCSolver:
         z = m[:n["nz"]]
         ll, lu = m[n["nz"]:n["nz"] + n["nl"]], m[n["nz"] + n["nl"]:n["nz"] + n["nl"] + n["nh"]]
         mu = res = ca.MX(0)
-        exit_mu = self.exit_mu
-        guarded = self.guarded_iteration() if exit_mu is not None else None
+        exit_mu, guarded = self.exit_mu, self.guarded_iteration()
         for _ in range(self.outer):
             d = self.linearize(z, x, r)
             z, ll, lu = self.start(z, ll, lu)
             z, ll, lu, mu, res = self.iteration(z, ll, lu, d)
             for _ in range(self.iterations - 1):
-                if guarded is None or exit_mu is None:
+                if exit_mu is None:
                     z, ll, lu, mu, res = self.iteration(z, ll, lu, d)
                 else:
                     done = ca.logic_and(mu <= exit_mu, res <= RES_TOL)
@@ -288,11 +293,30 @@ def _terminal(sys: System, terminal) -> np.ndarray:
 NATIVE_NAME = "flatctl_mpc_step"
 
 
+@dataclass(frozen=True)
+class _NativeKey:
+    """What the native C of a solver is made of, by digest (equal pieces, equal C)."""
+
+    digest: str
+    solver: MPCSolver = field(compare=False, hash=False)
+
+
+@functools.lru_cache(maxsize=16)
+def _native_loaded(key: _NativeKey) -> ca.Function:
+    path = cbuild.build_shared(_mpc_c.native_source(key.solver, NATIVE_NAME), "flatctl_mpc")
+    return ca.external(NATIVE_NAME, str(path))
+
+
 def _native(solver: MPCSolver) -> ca.Function:
     """The step as the emitter's C (:func:`flatctl.compile._mpc_c.native_source`) in a
-    cached shared library, loaded as a CasADi external."""
-    path = cbuild.build_shared(_mpc_c.native_source(solver, NATIVE_NAME), "flatctl_mpc")
-    return ca.external(NATIVE_NAME, str(path))
+    cached shared library, loaded as a CasADi external. Writing the C takes ~0.5 s for
+    N = 20; a tracker whose pieces serialize to the same text (~40 ms to tell) reuses the
+    library loaded in this process."""
+    text = "".join(f.serialize() for f in (solver.linearize, solver.start, solver.iteration,
+                                           solver.finish))
+    text += repr((sorted(solver.sizes.items()), solver.iterations, solver.outer,
+                  solver.exit_mu))
+    return _native_loaded(_NativeKey(hashlib.sha256(text.encode()).hexdigest(), solver))
 
 
 class MPCTracker:
@@ -361,7 +385,7 @@ class MPCTracker:
             ca.jacobian(nxt, uv))
         qp = StageQP(law.nx, law.nu, law.N, A_fixed, B_fixed, law.Q, law.R, *law.bounded())
         return MPCSolver(law, qp, _linearize(law, qp, self.plant_params),
-                         qp.start(START_MARGIN, START_MU), qp.iteration(), qp.residual(),
+                         qp.start(START_MARGIN, START_MU), qp.iteration(),
                          _finish(law, qp), iterations, outer, exit_mu)
 
     def _compiled(self, backend: str):
@@ -375,13 +399,6 @@ class MPCTracker:
             warnings.warn(f"Using CasADi's virtual machine for the MPC: {exc}", RuntimeWarning,
                           stacklevel=3)
             return self._mx, "vm"
-
-    def _key(self) -> tuple:
-        law = self._law
-        return (self.system.name, law.Q.tobytes(), law.R.tobytes(), law.N, law.dt,
-                law.x_lo.tobytes(), law.x_hi.tobytes(), law.u_lo.tobytes(),
-                law.u_hi.tobytes(), self._solver.iterations, self._solver.outer,
-                self._solver.exit_mu, self.plant_params)
 
     def _setup_buffers(self) -> None:
         n = self._solver.sizes

@@ -21,7 +21,8 @@ from collections.abc import Callable
 from ._emit import emit_function, finiteness_helpers
 from ._precision import Precision, precision_of
 
-__all__ = ["native_source", "solver_loop", "solver_pieces"]
+__all__ = ["iterate_arrays", "load_iterate", "multipliers", "native_source",
+           "solver_loop", "solver_pieces", "tolerances"]
 
 
 def solver_pieces(solver, name: str, prec: Precision) -> list[str]:
@@ -79,6 +80,24 @@ def multipliers(solver, index: str) -> str:
                    if size)
 
 
+def iterate_arrays(solver) -> str:
+    """``z[2][NZ], ll[2][NL], lu[2][NH]``: the two iterates (those arrays the problem has),
+    to declare as ``double``."""
+    n = solver.sizes
+    return ", ".join(f"{label}[2][{n[key]}]" for label, key in (("z", "nz"), ("ll", "nl"),
+                                                                ("lu", "nh")) if n[key])
+
+
+def load_iterate(solver, memory: str, indent: str) -> list[str]:
+    """The C lines copying the carried plan and multipliers from ``memory`` into the
+    first iterate (the layout of ``MPCTracker.memory``)."""
+    n = solver.sizes
+    nz, nl, nh = n["nz"], n["nl"], n["nh"]
+    return [f"{indent}memcpy({label}[0], {memory} + {start}, sizeof {label}[0]);"
+            for label, start, size in (("z", 0, nz), ("ll", nz, nl), ("lu", nz + nl, nh))
+            if size]
+
+
 def solver_loop(solver, name: str, indent: str = "    ") -> list[str]:
     """The C lines of one step's QPs, as :meth:`MPCSolver.step_function` composes them:
     ``outer`` times linearize at ``z[cur]``, the interior start, then at most
@@ -122,18 +141,14 @@ def native_source(solver, name: str) -> str:
     prec = precision_of("double")
     n, up = solver.sizes, name.upper()
     nx, nu, nr, nm, nz, nl, nh = (n[k] for k in ("nx", "nu", "nr", "nm", "nz", "nl", "nh"))
-    arrays = ", ".join(f"{label}[2][{size}]" for label, size in (("z", nz), ("ll", nl),
-                                                                  ("lu", nh)) if size)
-    offsets = (("z", 0, nz), ("ll", nz, nl), ("lu", nz + nl, nh))
-    load = [f"  memcpy({label}[0], m + {start}, sizeof {label}[0]);"
-            for label, start, size in offsets if size]
     size_sum = [f"  for (k = 0; k < {size}; ++k) size += fabs({label}[cur][k]);"
-                for label, _, size in offsets if size]
+                for label, size in (("z", nz), ("ll", nl), ("lu", nh)) if size]
     run = "\n".join([
         f"static void {name}_run(const double *x, const double *ref, const double *m, "
         "double *u, double *mn)", "{",
-        f"  double {arrays};", f"  double d[{n['nd']}], mu[1] = {{0.0}}, res[1] = {{0.0}};",
-        "  double size = 0.0;", "  int o, k, cur = 0;", *load,
+        f"  double {iterate_arrays(solver)};",
+        f"  double d[{n['nd']}], mu[1] = {{0.0}}, res[1] = {{0.0}};",
+        "  double size = 0.0;", "  int o, k, cur = 0;", *load_iterate(solver, "m", "  "),
         *solver_loop(solver, name, "  "), *size_sum,
         f"  (void){name}_finish(z[cur]{multipliers(solver, 'cur')}, m, (mu[0] <= {up}_MU_TOL "
         f"&& res[0] <= {up}_RES_TOL && size < 1e300) ? 1.0 : 0.0, u, mn);", "}", ""])

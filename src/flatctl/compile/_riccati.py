@@ -443,13 +443,6 @@ class StageQP:
             x = xs[k]
         return worst
 
-    def residual(self) -> ca.Function:
-        """``(z, d) -> (res)``: the largest violation of x_j+1 = A_j x_j + B_j u_j + c_j."""
-        z, d = ca.SX.sym("z", self.nz), ca.SX.sym("d", self.nd)
-        x0, A, B, c, _, _, _ = self.unpack(d)
-        return ca.Function("flatctl_ipm_residual", [z, d], [self._residual(z, x0, A, B, c)],
-                           ["z", "d"], ["residual"])
-
 
 def check_structure(A_fixed, B_fixed) -> None:
     """Raise unless the fixed-entry patterns are float arrays of the right kind."""
