@@ -36,13 +36,8 @@ import casadi as ca
 import numpy as np
 
 from flatctl.codegen import build_c, generate_c
-from flatctl.compile import (
-    FlatTracker,
-    PoseController,
-    casadi_source,
-    find_compiler,
-    generic_function,
-)
+from flatctl.compile import FlatTracker, PoseController, generic_function
+from flatctl._c import casadi_source, find_compiler
 
 POSE = {"k1": 0.4, "k2": 0.8, "k3": 0.8, "v_max": 0.5, "omega_max": 1.0}
 TRACKER = {"kp": 2.0, "kd": 2.0, "v_min": 1e-4}

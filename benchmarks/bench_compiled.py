@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from flatctl.compile import STRICT_FLAGS, find_compiler
+from flatctl._c import STRICT_FLAGS, find_compiler
 from flatctl.codegen import generate_c
 from flatctl.compile import FlatTracker, PoseController
 

@@ -39,15 +39,9 @@ import numpy as np
 
 import flatctl as fc
 from flatctl.codegen import generate_c
-from flatctl.compile import (
-    build_shared,
-    casadi_source,
-    find_compiler,
-    lqr_tracker,
-    mpc_tracker,
-    rk4_function,
-    tv_lqr_gains,
-)
+from flatctl._c import build_shared, casadi_source, find_compiler
+from flatctl.trackers import lqr_tracker, mpc_tracker, tv_lqr_gains
+from flatctl.compile import rk4_function
 from flatctl.sim import compare_trackers
 
 Q, R = [10.0, 10.0, 1.0, 1.0], [1.0, 1.0]
@@ -303,7 +297,7 @@ def gains(sys, traj, repeats: int) -> dict:
     except ImportError:
         return out
     t = np.arange(182) * 0.1
-    A, B = fc.compile.discrete_jacobians(sys, *traj.at(t), 0.1)
+    A, B = fc.trackers.discrete_jacobians(sys, *traj.at(t), 0.1)
     times = []
     for k in range(0, 180, 18):
         start = time.perf_counter()

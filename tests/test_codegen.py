@@ -19,7 +19,8 @@ import flatctl.codegen as codegen
 from flatctl.cli import build_controller, codegen_report
 from flatctl.codegen import generate_c, verify_c
 from flatctl.codegen import STRICT_C_FLAGS
-from flatctl.compile import FlatTracker, PoseController, compile_law, find_compiler
+from flatctl.compile import FlatTracker, PoseController, compile_law
+from flatctl._c import find_compiler
 from flatctl.errors import CodegenError, FlatctlError, ModelError, OutputExistsError
 from flatctl.laws import FeedbackLaw
 from flatctl.symbolic import wrap_angle

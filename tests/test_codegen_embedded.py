@@ -28,7 +28,8 @@ import numpy as np
 import pytest
 
 from flatctl.codegen import KIT_FILES, STRICT_C_FLAGS, build_c, generate_c, verify_c
-from flatctl.compile import FlatTracker, PoseController, find_compiler
+from flatctl.compile import FlatTracker, PoseController
+from flatctl._c import find_compiler
 from flatctl.errors import OutputExistsError
 
 CC = find_compiler()

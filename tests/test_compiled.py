@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 import sympy as sp
 
+import flatctl._c as fcc
 import flatctl.compile as fcomp
 from flatctl import laws
 from flatctl.compile import FlatTracker, KinematicTracker, PoseController
@@ -28,7 +29,7 @@ from _support import pose_command, rk4_step, tracker_command, unicycle_rhs
 AGREE = {"rtol": 1e-12, "atol": 1e-12}
 #: Closed loop: the pose controller stops turning inside rho_eps = 1e-4 m; heading to 1e-6.
 RHO_DONE, HEADING_DONE = 1.5e-4, 1e-6
-HAS_CC = fcomp.find_compiler() is not None
+HAS_CC = fcc.find_compiler() is not None
 
 
 @pytest.fixture(scope="module")
@@ -395,7 +396,7 @@ def test_backend_c_without_compiler_is_a_clear_error(monkeypatch):
 
 @pytest.mark.skipif(not HAS_CC, reason="no C compiler ($CC, cc, gcc): the C backend is off")
 def test_the_native_library_is_cached_on_disk():
-    folder = fcomp.cache_dir() / "compiled"
+    folder = fcc.cache_dir() / "compiled"
     assert str(folder).startswith(os.environ["FLATCTL_CACHE_DIR"])
     fcomp.clear_caches()                    # forget the libraries loaded in memory
     pose = PoseController(saturation="scale")

@@ -28,16 +28,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from flatctl.compile import (
-    PoseController,
-    build_shared,
-    cache_dir,
-    clear_caches,
-    find_compiler,
-    load_shared,
-    reference_function,
-)
-from flatctl.compile import _cache
+from flatctl.compile import PoseController, clear_caches, reference_function
+from flatctl._c import build_shared, cache_dir, find_compiler, load_shared
+from flatctl._c import _cache
 from flatctl.errors import CodegenError
 from flatctl.sim import simulate
 from flatctl.sim._rollout import clear_rollout_cache

@@ -18,14 +18,10 @@ import pytest
 
 import flatctl as fc
 from flatctl.codegen import generate_c, verify_c
-from flatctl.compile import (
-    find_compiler,
-    lqr_tracker,
-    mpc_tracker,
-    riccati_gains,
-    tv_lqr_gains,
-)
-from flatctl.compile._mpc import EXIT_MU, MU_TOL, RES_TOL
+from flatctl._c import find_compiler
+from flatctl.trackers import lqr_tracker, mpc_tracker, tv_lqr_gains
+from flatctl.trackers.lqr import riccati_gains
+from flatctl.trackers.mpc import EXIT_MU, MU_TOL, RES_TOL
 from flatctl.errors import InputError, ModelError
 from flatctl.planning import plan
 from flatctl.sim import compare_trackers, simulate
@@ -90,7 +86,7 @@ def pendulum():
 def test_gains_match_an_independent_recursion_and_dlqr(eu, course):
     times, K, P = tv_lqr_gains(eu, course, Q, R, dt=DT)
     assert times.size == 182 and K.shape == (182, 2, 4) and P.shape == (182, 4, 4)
-    A, B = fc.compile.discrete_jacobians(eu, *course.at(times), DT)
+    A, B = fc.trackers.discrete_jacobians(eu, *course.at(times), DT)
     Qm, Rm = np.diag(Q), np.diag(R)
     Pk, worst = Qm, 0.0
     for k in range(times.size - 2, -1, -1):       # numpy, step by step
@@ -106,7 +102,7 @@ def test_gains_match_an_independent_recursion_and_dlqr(eu, course):
 
 def test_finite_differences_confirm_the_jacobians(eu, course):
     x, u = course.at(3.0)
-    A, B = fc.compile.discrete_jacobians(eu, x.reshape(-1, 1), u.reshape(-1, 1), DT)
+    A, B = fc.trackers.discrete_jacobians(eu, x.reshape(-1, 1), u.reshape(-1, 1), DT)
     step = fc.compile.rk4_function(eu)
     f = lambda x, u: np.asarray(step(x, u, [], DT)).ravel()
     h = 1e-6
@@ -129,7 +125,7 @@ def test_riccati_gains_converge_to_the_dare_far_from_the_end():
     B = np.array([[[0.0], [0.1]]] * 300)
     K, _ = riccati_gains(A, B, np.eye(2), np.eye(1), np.eye(2))
     # far from the end the recursion has converged to the DARE's gain
-    Kd, _ = fc.compile.dare_gains(A[:1], B[:1], np.eye(2), np.eye(1))
+    Kd, _ = fc.trackers.lqr.dare_gains(A[:1], B[:1], np.eye(2), np.eye(1))
     assert np.abs(K[0] - Kd[0]).max() < 1e-9
 
 
@@ -143,7 +139,7 @@ def test_frozen_gains_refuse_an_uncontrollable_point(eu):
 def _consistent(sys, traj, dt):
     """The reference resampled so that x_k+1 = F(x_k, u_k) exactly on the dt grid (the
     course plan switches its inputs between the samples)."""
-    times = fc.compile.sample_times(traj, dt)
+    times = fc.trackers.sample_times(traj, dt)
     U = traj.at(times)[1]
     step = fc.compile.rk4_function(sys)
     X = [traj.states[:, 0]]

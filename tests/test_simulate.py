@@ -14,14 +14,8 @@ import pytest
 import flatctl
 import flatctl.symbolic as models
 from flatctl import laws
-from flatctl.compile import (
-    FlatTracker,
-    KinematicTracker,
-    PoseController,
-    cache_dir,
-    find_compiler,
-    rk4_function,
-)
+from flatctl.compile import FlatTracker, KinematicTracker, PoseController, rk4_function
+from flatctl._c import cache_dir, find_compiler
 from flatctl.errors import ModelError, SimulationError
 from flatctl.planning import Trajectory
 from flatctl.sim import (

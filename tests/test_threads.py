@@ -27,8 +27,8 @@ from flatctl.compile import (
     KinematicTracker,
     PoseController,
     StatefulCompiledLaw,
-    find_compiler,
 )
+from flatctl._c import find_compiler
 from flatctl.errors import CallError
 from flatctl.laws import FeedbackLaw
 

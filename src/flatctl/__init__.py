@@ -3,7 +3,8 @@
 The one public door. The pipeline's stages are subpackages, each importing only the
 stages before it::
 
-    symbolic -> verify -> flat -> laws -> compile -> codegen -> planning -> sim -> plot -> cli
+    symbolic -> verify -> flat -> laws -> _c -> compile -> trackers -> codegen
+             -> planning -> sim -> plot -> cli
 
 Every public name below is imported from its stage on first use (so ``import flatctl``
 and ``flatctl verify`` do not pay for CasADi, python-control or matplotlib until they
@@ -81,11 +82,11 @@ _LAZY = {
     "PoseController": "compile",
     "FlatTracker": "compile",
     "KinematicTracker": "compile",
-    "LQRTracker": "compile",
-    "MPCTracker": "compile",
-    "lqr_tracker": "compile",
-    "mpc_tracker": "compile",
-    "tv_lqr_gains": "compile",
+    "LQRTracker": "trackers",
+    "MPCTracker": "trackers",
+    "lqr_tracker": "trackers",
+    "mpc_tracker": "trackers",
+    "tv_lqr_gains": "trackers",
     "generate_c": "codegen",
     "verify_c": "codegen",
     "Planner": "planning",

@@ -74,6 +74,8 @@ from .compile import (
     PoseController as PoseController,
     FlatTracker as FlatTracker,
     KinematicTracker as KinematicTracker,
+)
+from .trackers import (
     LQRTracker as LQRTracker,
     MPCTracker as MPCTracker,
     lqr_tracker as lqr_tracker,

@@ -84,7 +84,7 @@ def _model_file(args, sys_, model):
 
 
 def cmd_compare(args) -> int:
-    from ..compile import lqr_tracker, mpc_tracker
+    from ..trackers import lqr_tracker, mpc_tracker
     from ..sim import compare_trackers
     if args.seeds < 1:
         raise UsageError(f"--seeds must be >= 1; got {args.seeds}. Fix: e.g. --seeds 10.")

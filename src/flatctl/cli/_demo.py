@@ -159,7 +159,7 @@ def _tracking_step(traj, trk, seed: int):
 
 
 def _codegen_step(out: Path, pose, trk, force: bool) -> dict:
-    from ..compile import find_compiler
+    from .._c import find_compiler
     from ..codegen import generate_c, verify_c
     generate_c(pose, out / "c", "pose_controller", force=force)
     generate_c(trk, out / "c", "tracker", force=force)

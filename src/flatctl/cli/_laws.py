@@ -20,71 +20,22 @@ A new tracker family plugs in with one entry here (and its flags in
 
 from __future__ import annotations
 
-import json
 import re
-from collections.abc import Callable
-from dataclasses import dataclass, field
-from pathlib import Path
-from typing import Any
 
 import sympy as sp
 
 from ._common import UsageError, parse_floats
-from ._edges import warn
 from ._params import require_params
+from ._references import Built, LawContext, LawSpec, planned_reference, read_reference
+from ._trackers import TRACKER_LAWS, add_tracker_options
 
 __all__ = ["LAWS", "LAW_OPTIONS", "Built", "LawContext", "LawSpec", "add_law_options",
-           "choose_law", "pole_sets", "read_reference", "tracker_gains"]
+           "choose_law", "planned_reference", "pole_sets", "read_reference", "tracker_gains"]
 
 #: Default floor of |v|-like denominators of J^-1 (the course tracker's v_min).
 DEFAULT_V_FLOOR = 1e-3
-#: Largest reference document --reference reads (a plan of N = 10 000 is about 2 MB).
-MAX_REFERENCE_BYTES = 64 * 1024**2
 
 
-@dataclass(frozen=True)
-class LawContext:
-    """What a builder gets: the model file, the parsed options, the parameter values, and
-    the reference on demand (:meth:`reference`: ``--reference`` or the file's ``[plan]``,
-    planned once), for laws built along their reference (a time-varying LQR, an MPC)."""
-
-    model: Any
-    args: Any
-    values: dict
-    command: str
-    _cache: dict = field(default_factory=dict, repr=False, compare=False)
-
-    def reference(self):
-        """The Trajectory to follow (computed on first use, then kept)."""
-        if "reference" not in self._cache:
-            path = getattr(self.args, "reference", None)
-            self._cache["reference"] = (
-                read_reference(path, self.model.system, self.values, self.command) if path
-                else planned_reference(self.model, self.values, self.command))
-        return self._cache["reference"]
-
-
-@dataclass(frozen=True)
-class Built:
-    """A compiled controller and what simulating it needs."""
-
-    controller: Any
-    plant_params: dict[str, float]
-    notes: tuple[str, ...] = ()
-
-
-@dataclass(frozen=True)
-class LawSpec:
-    """One ``--law`` entry."""
-
-    name: str
-    summary: str
-    options: frozenset[str]
-    tracks: bool
-    build: Callable[[LawContext], Built]
-
-
-# ---------------------------------------------------------------- gains
 def pole_sets(text: str):
     """``"-1,-2"`` -> one pole set; ``"-1,-2;-3,-4"`` -> one set per channel."""
     from ..flat import parse_poles
@@ -215,8 +166,6 @@ LAWS: dict[str, LawSpec] = {
                        frozenset({"poles", "kp", "kd", "limit", "v_min"}), True, _tracker),
 }
 # the tracker families of section 3.1 (time-varying LQR, MPC) plug in as two more entries
-from ._trackers import TRACKER_LAWS, add_tracker_options  # noqa: E402
-
 LAWS.update(TRACKER_LAWS)
 #: Every option some law takes (refused for the laws that do not).
 LAW_OPTIONS = frozenset().union(*(spec.options for spec in LAWS.values()))
@@ -253,67 +202,6 @@ def add_law_options(p, *, reference: bool) -> None:
 
 
 # ---------------------------------------------------------------- references
-def read_reference(path: str, system, values, command: str):
-    """The Trajectory of a ``flatctl plan --json`` document, checked against ``system``."""
-    from ..errors import FlatctlError
-    from ..planning import Trajectory
-    p = Path(path)
-    if p.is_dir():
-        raise UsageError(f"--reference {path!r} is a directory. Fix: give the JSON file "
-                         "that 'flatctl plan FILE --json > plan.json' wrote.")
-    try:
-        with p.open("rb") as fh:
-            raw = fh.read(MAX_REFERENCE_BYTES + 1)
-    except FileNotFoundError:
-        raise UsageError(f"--reference {path!r} does not exist. Fix: write it first with "
-                         "'flatctl plan FILE --json > plan.json', or check the path.") from None
-    except OSError as exc:
-        raise UsageError(f"--reference {path!r} cannot be read: {exc.strerror or exc}. Fix: "
-                         "give a readable file.") from None
-    if len(raw) > MAX_REFERENCE_BYTES:
-        raise UsageError(f"--reference {path!r} is larger than {MAX_REFERENCE_BYTES} bytes; a "
-                         "plan document is far smaller. Fix: check the path.")
-    try:
-        data = json.loads(raw.decode("utf-8-sig"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        where = f" (line {exc.lineno}, column {exc.colno})" \
-            if isinstance(exc, json.JSONDecodeError) else ""
-        raise UsageError(f"--reference {path!r} is not a JSON document{where}. Fix: give the "
-                         "output of 'flatctl plan FILE --json'.") from None
-    problem = data.get("problem") if isinstance(data, dict) else None
-    stored = problem.get("params") if isinstance(problem, dict) else None
-    current = {n: float(v) for n, v in values.items()}
-    params = stored if isinstance(stored, dict) and stored else current
-    try:
-        traj = Trajectory.from_json(data, system, params=params)
-    except FlatctlError as exc:
-        raise UsageError(f"--reference {path!r}: {exc}") from None
-    changed = [n for n, v in current.items() if isinstance(params.get(n), (int, float))
-               and params[n] != v]
-    if changed:
-        warn(command, f"the reference {path!r} was planned with "
-             + ", ".join(f"{n} = {params[n]:g}" for n in changed) + "; this run uses "
-             + ", ".join(f"{n} = {current[n]:g}" for n in changed) + ".")
-    return traj
-
-
-def planned_reference(model, values, command: str):
-    """The reference of a model file's ``[plan]`` section, planned with ``values``."""
-    from ..planning import plan
-    spec = model.plan
-    if spec is None:
-        raise UsageError(f"--law tracker follows a reference: {model.source!r} has no [plan] "
-                         "section. Fix: add [plan] with x0, xf (and bounds, tf, N), or pass "
-                         "--reference plan.json (written by 'flatctl plan FILE --json').")
-    from ._plan import same_place
-    params = require_params(model.system, values, command)
-    if same_place(model.system, dict(spec.x0), dict(spec.xf)):
-        warn(command, f"[plan] of {model.source!r}: the goal xf equals the start x0, so the "
-             "reference stays put. Fix: a different xf.")
-    return plan(model.system, dict(spec.x0), dict(spec.xf), bounds=dict(spec.bounds), N=spec.N,
-                tf=spec.tf, params=params)
-
-
 def c_name(system_name: str, law: str) -> str:
     """A C identifier for the entry point: ``hovercraft_tracker``."""
     base = re.sub(r"[^A-Za-z0-9]+", "_", system_name).strip("_") or "model"

@@ -354,7 +354,7 @@ def _simulate_file(args, kind: str, sys_, model):
             plot_states(res, path=args.plot, overwrite=args.force)
     data = {**res.to_json(), "law": kind, "controller": built.controller.law.name,
             "params": built.plant_params}
-    from ..laws import COUNTERS
+    from ..trackers import COUNTERS
     if res.memory is not None and tuple(built.controller.law.memory_names[-3:]) == COUNTERS:
         data["qp_fails"], data["clips"] = int(res.memory[-2, -1]), int(res.memory[-1, -1])
     if reference is not None:

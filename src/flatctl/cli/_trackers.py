@@ -6,7 +6,7 @@ N (default 20), ``--iterations`` the most interior-point iterations per QP (defa
 ``--fixed-iterations`` runs them all at every step (``early_exit=False``). The plan's
 input bounds clip the TV-LQR; the MPC takes all of the plan's bounds, inputs and states,
 as the constraints of its QPs (a state bound from x_1 on, as
-:func:`flatctl.compile.mpc_tracker` does). The MPC predicts with the run's ``--dt``
+:func:`flatctl.trackers.mpc_tracker` does). The MPC predicts with the run's ``--dt``
 (``codegen``: ``--dt``, default 0.1).
 
 :mod:`flatctl.cli._laws` merges :data:`TRACKER_LAWS` into its registry and adds
@@ -16,7 +16,7 @@ as the constraints of its QPs (a state bound from x_1 on, as
 from __future__ import annotations
 
 from ._common import UsageError, parse_floats
-from ._laws import Built, LawContext, LawSpec
+from ._references import Built, LawContext, LawSpec, planned_reference, read_reference
 from ._params import require_params
 
 __all__ = ["TRACKER_LAWS", "add_tracker_options", "diagonal_weights", "input_bounds"]
@@ -36,8 +36,6 @@ def diagonal_weights(text, n: int, flag: str) -> list[float]:
 
 
 def _setup(ctx: LawContext):
-    # imported here: _laws imports this module while it is being defined
-    from ._laws import planned_reference, read_reference
     model, args = ctx.model, ctx.args
     sys_ = model.system
     reference = (read_reference(args.reference, sys_, ctx.values, ctx.command)
@@ -56,7 +54,7 @@ def input_bounds(sys_, bounds: dict) -> dict:
 
 
 def _lqr(ctx: LawContext) -> Built:
-    from ..compile import lqr_tracker
+    from ..trackers import lqr_tracker
     sys_, reference, plant, bounds, Q, R, dt = _setup(ctx)
     trk = lqr_tracker(sys_, reference, Q, R, dt=dt, bounds=input_bounds(sys_, bounds))
     return Built(trk, plant, (f"law: time-varying LQR along the planned reference, Q = "
@@ -65,7 +63,7 @@ def _lqr(ctx: LawContext) -> Built:
 
 
 def _mpc(ctx: LawContext) -> Built:
-    from ..compile import mpc_tracker
+    from ..trackers import mpc_tracker
     sys_, reference, plant, bounds, Q, R, dt = _setup(ctx)
     given = getattr(ctx.args, "horizon", None)
     if given is not None and given < 1:   # never read 0 as "the default"

@@ -10,29 +10,29 @@ get on a target.
 from __future__ import annotations
 
 import ctypes
-import shutil
 import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
+from .._c import (
+    SHARED_FLAGS,
+    STRICT_C_FLAGS,
+    Precision,
+    build_library,
+    check_identifier,
+    precision_of,
+    require_compiler,
+)
 from .._files import ensure_folder, write_file
-from ..compile import SHARED_FLAGS, compile_command, controller_from_spec, find_compiler, \
-    run_compiler
+from ..compile import controller_from_spec
 from ..errors import CodegenError
 from . import _templates as ct
-from ._names import check_identifier
-from ..compile import Precision, precision_of
+from ._entries import Entry, c_entries
 from ._sidecar import check_matching, read_sidecar, targets
-from ._writer import Entry, c_entries
 
-__all__ = ["STRICT_C_FLAGS", "BuiltC", "build_c"]
-
-#: The warning-free standard generated C meets (and the verifier builds it with).
-STRICT_C_FLAGS = ("-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-pedantic", "-Wconversion",
-                  "-Wshadow", "-Wdouble-promotion", "-Wcast-qual", "-Wstrict-prototypes",
-                  "-Wmissing-prototypes", "-Wfloat-conversion")
+__all__ = ["BuiltC", "build_c"]
 
 
 def _ptr(a: np.ndarray):
@@ -105,30 +105,6 @@ class BuiltC:
         return M.astype(float), RC.astype(int)
 
 
-#: Flags that, given to gcc (before 13) at link time, pull in ``crtfastmath.o``: its
-#: constructor sets flush-to-zero / denormals-are-zero for the whole process that loads the
-#: library, changing every later float result there. Such builds compile with the flags
-#: and link without them.
-_FAST_MATH_FLAGS = ("-ffast-math", "-Ofast", "-funsafe-math-optimizations")
-
-
-def _compile_and_link(compiler, sources, lib, flags, include, folder, name) -> None:
-    """Build ``lib`` from ``sources``; the fast-math flags reach the compile step only."""
-    if not any(f in _FAST_MATH_FLAGS for f in flags):
-        run_compiler(compile_command(compiler, sources, lib,
-                                     (*flags, *SHARED_FLAGS, f"-I{include}")), f"{name}.c")
-        return
-    objects = []
-    for src in sources:
-        obj = folder / (Path(src).stem + ".o")
-        run_compiler([compiler, *flags, "-fPIC", f"-I{include}", "-c", str(src), "-o",
-                      str(obj)], Path(src).name)
-        objects.append(obj)
-    link = [f for f in flags if f not in _FAST_MATH_FLAGS and not f.startswith(("-W", "-std",
-                                                                              "-pedantic"))]
-    run_compiler(compile_command(compiler, objects, lib, (*link, *SHARED_FLAGS)), f"{name}.c")
-
-
 def build_c(directory, name: str = "controller", *, controller=None,
             compiler: str | None = None, flags: Sequence[str] | None = None,
             build_dir=None) -> BuiltC:
@@ -157,10 +133,7 @@ def build_c(directory, name: str = "controller", *, controller=None,
     prec = precision_of(data.get("precision"))
     controller = controller or controller_from_spec(data["controller"])
     check_matching(controller, data, targets(directory, name)[3])
-    compiler = compiler or find_compiler()
-    if compiler is None or shutil.which(compiler) is None:
-        raise CodegenError(f"No C compiler found ({compiler or '$CC, cc, gcc'}); cannot build "
-                           "the generated C. Fix: install gcc or set CC.")
+    compiler = require_compiler(compiler)
     flags = tuple(STRICT_C_FLAGS if flags is None else flags)
     entries = c_entries(controller, name)
     temp = tempfile.TemporaryDirectory(prefix="flatctl-c-") if build_dir is None else None
@@ -173,8 +146,8 @@ def build_c(directory, name: str = "controller", *, controller=None,
     write_file(harness, "\n".join(parts), force=True)
     lib = folder / f"lib{name}_harness.so"
     try:
-        _compile_and_link(compiler, [directory / f"{name}.c", harness], lib, flags,
-                          directory, folder, name)
+        build_library(compiler, [directory / f"{name}.c", harness], lib, flags, directory,
+                      folder, f"{name}.c")
         loaded = ctypes.CDLL(str(lib))
     except (CodegenError, OSError) as exc:
         if temp is not None:

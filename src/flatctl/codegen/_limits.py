@@ -27,7 +27,7 @@ import sympy as sp
 
 from ..compile import reference_function
 from ..symbolic import as_sympy
-from ..compile import Precision
+from .._c import Precision
 
 __all__ = ["LIMIT_TOL", "float_estimate", "numerical_limits", "shift_pairs"]
 

@@ -28,7 +28,7 @@ import numpy as np
 
 from ..compile import reference_function
 from ..errors import CodegenError
-from ..compile import Precision
+from .._c import Precision
 from ._templates import CODE
 
 __all__ = ["Block", "Reference", "bad_rows", "edge_rows", "expected", "random_rows",
@@ -180,7 +180,7 @@ class Reference:
 def expected(entry, block: Block, *, reference=None) -> np.ndarray:
     """The reference (:class:`Reference`) on ``block``; ``reference`` must be one for the
     entry's precision when given (the default is the double one)."""
-    from ..compile import PRECISIONS
+    from .._c import PRECISIONS
     return (reference or Reference(entry, PRECISIONS["double"]))(block)
 
 

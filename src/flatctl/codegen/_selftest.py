@@ -23,7 +23,7 @@ import math
 import numpy as np
 
 from ..compile import commanded_memory
-from ..compile import Precision
+from .._c import Precision
 from ._rows import Block, Reference, bad_rows, edge_rows, expected, random_rows, range_rows, \
     spread, tolerance
 from ._templates import CODE
@@ -248,7 +248,7 @@ def _start_table(entry, prec: Precision, name: str, rows: list[dict]) -> tuple[s
 
 def selftest_source(entries, name: str, prec: Precision) -> str:
     """The text of ``NAME_test.c`` for the entry points of one generated file."""
-    from ..compile import finiteness_helpers
+    from .._c import finiteness_helpers
     tables, loops, total = [], [], 0
     for e in entries:
         rows = vectors(e, prec)

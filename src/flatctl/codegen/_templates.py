@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ..compile import Precision
+from .._c import Precision
 
 __all__ = ["RETURN_CODES", "UNITS", "EntryShape", "harness", "init_entry",
            "init_from_ref_entry", "prototypes", "static_entry", "step_entry", "vector_doc"]

@@ -28,120 +28,24 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
-from ..compile import commanded_memory
+from .._c import Precision, check_identifier
+from ..compile import commanded_memory, controller_from_spec, SolverEntry
 from ..errors import CodegenError
-from ..symbolic import short
 from . import _templates as ct
-from ._harness import STRICT_C_FLAGS, BuiltC, build_c
-from ..compile import Precision
+from ._entries import Entry, target_entries
+from ._harness import BuiltC, build_c
+from ._reports import VerifyReport
 from ._rows import Block, Reference, bad_rows, edge_rows, expected, random_rows, range_rows, \
     spread, tolerance
-from ._sidecar import ATOL, FLOAT_RANGE_TOL, RTOL
-from ._writer import Entry
+from ._sidecar import ATOL, FLOAT_RANGE_TOL, RTOL, read_sidecar
+from ._solver_c import verify_solver_c
 
-__all__ = ["STRICT_C_FLAGS", "VerifyReport", "json_safe", "verify_c"]
-
-def json_safe(obj):
-    """``obj`` with every non-finite float as the string 'nan', 'inf' or '-inf'."""
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else ("nan" if math.isnan(obj) else
-                                               ("inf" if obj > 0 else "-inf"))
-    if isinstance(obj, dict):
-        return {k: json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [json_safe(v) for v in obj]
-    return obj
-
-
-@dataclass(frozen=True, repr=False)
-class VerifyReport:
-    """C vs Python on one generated file set; ``passed`` iff nothing failed.
-
-    ``max_abs_error``, ``max_rel_error`` (over p != 0) and ``max_mixed_error``
-    (``|c - p| / max(1, |p|)``) are taken over the well-conditioned rows;
-    ``max_range_error`` is ``|c - p|`` as a fraction of each output's range (the float
-    accuracy measure). ``n_refused`` rows are those where Python gives no command and C
-    returned an error with u = 0 as it must; ``n_ill_conditioned`` rows differed by more
-    than the tolerance but the law takes C's value within 16 ulps of the inputs.
-    """
-
-    name: str
-    laws: tuple[str, ...]
-    max_abs_error: float
-    max_rel_error: float
-    max_mixed_error: float
-    n_points: int
-    n_edge: int
-    compiler: str
-    flags: tuple[str, ...]
-    passed: bool
-    worst_input: dict | None
-    failures: tuple[str, ...] = ()
-    reference: str = "sympy.lambdify (numpy), range rule"
-    tolerance: dict = field(default_factory=lambda: {"atol": ATOL, "rtol": RTOL})
-    precision: str = "double"
-    max_range_error: float = 0.0
-    n_refused: int = 0
-    n_ill_conditioned: int = 0
-    n_law_nonfinite: int = 0
-    #: rows where the C returned a solver's documented fallback (an MPC's ERR_SOLVER)
-    n_fallback: int = 0
-
-    def __post_init__(self):
-        if self.passed and self.failures:
-            raise CodegenError("VerifyReport: passed with failures listed.")
-
-    def to_json(self) -> dict:
-        return json_safe({
-            "name": self.name, "laws": list(self.laws), "passed": self.passed,
-            "precision": self.precision, "max_abs_error": self.max_abs_error,
-            "max_rel_error": self.max_rel_error, "max_mixed_error": self.max_mixed_error,
-            "max_range_error": self.max_range_error, "n_points": self.n_points,
-            "n_edge": self.n_edge, "n_refused": self.n_refused,
-            "n_ill_conditioned": self.n_ill_conditioned,
-            "n_law_nonfinite": self.n_law_nonfinite, "n_fallback": self.n_fallback,
-            "compiler": self.compiler,
-            "flags": list(self.flags), "worst_input": self.worst_input,
-            "failures": list(self.failures), "reference": self.reference,
-            "tolerance": dict(self.tolerance)})
-
-    def __repr__(self) -> str:
-        verdict = "passed" if self.passed else f"FAILED ({len(self.failures)} failures)"
-        return (f"VerifyReport({short(self.name, 40)!r}, {verdict}, laws="
-                f"({short(', '.join(self.laws))}), {self.n_points} random + {self.n_edge} "
-                f"edge inputs, max |c-p|/max(1,|p|) {self.max_mixed_error:.3g}, "
-                f"{self.precision})")
-
-    def report(self) -> str:
-        tol = (f"{self.tolerance['atol_scaled']:g}*max(1,|p|)"
-               if "atol_scaled" in self.tolerance else
-               f"{ATOL:g} + {RTOL:g}*|u|" if self.precision == "double" else
-               f"{FLOAT_RANGE_TOL:g} of each output's range")
-        lines = [f"verify {self.name}: {'PASSED' if self.passed else 'FAILED'} "
-                 f"({', '.join(self.laws)}; {self.precision})",
-                 f"  {self.n_points} random + {self.n_edge} edge/range/bad inputs, C vs "
-                 f"{self.reference}",
-                 f"  max abs error {self.max_abs_error:.3g}, max rel error "
-                 f"{self.max_rel_error:.3g}, max |c-p|/max(1,|p|) {self.max_mixed_error:.3g}, "
-                 f"max |c-p|/range {self.max_range_error:.3g} (tolerance {tol})",
-                 f"  {self.n_refused} rows refused as the law requires (error code, u = 0); "
-                 f"{self.n_ill_conditioned} ill-conditioned at {self.precision} resolution; "
-                 f"{self.n_law_nonfinite} in the operating range where the law itself has no "
-                 "finite command",
-                 f"  compiler {self.compiler} {' '.join(self.flags)}"]
-        if self.n_fallback:
-            lines.insert(-1, f"  {self.n_fallback} rows where the QP was not solved: C and "
-                             "Python both gave the documented fallback (the previous plan's "
-                             "input), checked like the others")
-        if self.worst_input:
-            lines.append(f"  worst input: {self.worst_input}")
-        lines += [f"  FAIL {f}" for f in self.failures]
-        return "\n".join(lines)
-
+__all__ = ["verify_c"]
 
 def _run(built: BuiltC, e: Entry, block: Block):
     """(C outputs with the memory after the call appended, return codes) of ``block``."""
@@ -327,10 +231,14 @@ def verify_c(directory, name: str = "controller", *, controller=None, n_random: 
                               or not all(isinstance(f, str) for f in flags)):
         raise CodegenError(f"flags must be a sequence of strings, one flag each; got "
                            f"{flags!r:.60}. Fix: e.g. flags=['-O2', '-std=c99'].")
-    if getattr(controller, "solver", None) is not None:   # an MPC: its own rows and harness
-        from ._solver import verify_solver_c
-        return verify_solver_c(directory, name, controller, n_random=min(n_random, 400),
-                               seed=seed, build_dir=build_dir, compiler=compiler, flags=flags)
+    if controller is None:
+        data = read_sidecar(Path(directory), check_identifier(name))
+        controller = controller_from_spec(data["controller"])
+    listed = target_entries(controller)
+    if isinstance(listed[0], SolverEntry):     # a solver step: its own rows and harness
+        return verify_solver_c(directory, name, controller, listed[0],
+                               n_random=min(n_random, 400), seed=seed, build_dir=build_dir,
+                               compiler=compiler, flags=flags)
     rng = np.random.default_rng(seed)
     tally, n_edge = _Tally(), 0
     with build_c(directory, name, controller=controller, compiler=compiler, flags=flags,

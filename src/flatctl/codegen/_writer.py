@@ -6,7 +6,7 @@ regulator without reference, a stateful law -- as self-contained C99/C11, in dou
 float:
 
 - ``NAME.c``: the gains and limits as named constants (``static const float NAME_K1 =
-  0.4f;``), one static straight-line function per law (:mod:`flatctl.compile._emit`)
+  0.4f;``), one static straight-line function per law (:mod:`flatctl._c._emit`)
   and the entry points ``NAME`` / ``NAME_init`` / ``NAME_init_from_ref`` / ``NAME_step``
   -- the only external symbols. libm only, no heap, no mutable globals, no macro that
   changes a type; clean under ``-std=c99``/``-std=c11 -Wall -Wextra -Werror -pedantic
@@ -30,127 +30,35 @@ from __future__ import annotations
 
 import hashlib
 import json
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import casadi as ca
 
+from .._c import (
+    Precision,
+    check_identifier,
+    emit_function,
+    finiteness_helpers,
+    include_guard,
+    precision_of,
+)
 from .._files import ensure_folder, write_files
 from .._version import __version__
-from ..compile import casadi_function, commanded_memory, generic_function
+from ..compile import casadi_function, generic_function, SolverEntry
 from ..errors import CodegenError, OutputExistsError
-from ..symbolic import short
 from . import _templates as ct
-from ..compile import emit_function, finiteness_helpers
+from ._entries import Entry, c_entries, target_entries
 from ._kit import c_conflicts, kit_files, kit_owned, readme_section
 from ._limits import float_estimate, numerical_limits, shift_pairs
-from ._names import check_identifier, include_guard
-from ..compile import Precision, precision_of
+from ._reports import CodegenResult
 from ._selftest import selftest_source
 from ._sidecar import SIDECAR_FORMAT, targets
+from ._solver_c import write_solver_c
 
-if TYPE_CHECKING:
-    from ..compile import Controller, StatefulController
-
-__all__ = ["CodegenResult", "c_entries", "generate_c"]
-
-
-@dataclass(frozen=True, repr=False)
-class CodegenResult:
-    """What :func:`generate_c` wrote."""
-
-    name: str
-    directory: Path
-    files: tuple[Path, ...]
-    entry_points: tuple[str, ...]
-    spec: dict = field(repr=False)
-    precision: str = "double"
-
-    def to_json(self) -> dict:
-        return {"name": self.name, "directory": str(self.directory), "precision": self.precision,
-                "files": [p.name for p in self.files], "entry_points": list(self.entry_points),
-                "controller": self.spec}
-
-    def __repr__(self) -> str:
-        files = ", ".join(p.name for p in self.files)
-        return (f"CodegenResult({short(self.name, 40)!r}, files=({short(files)}) in "
-                f"{short(Path(self.directory).name, 40)!r}, entry points="
-                f"({short(', '.join(self.entry_points))}), {self.precision})")
-
-    def report(self) -> str:
-        ps = ", ".join(f"{k}={_number(v)}" for k, v in self.spec["params"].items())
-        return (f"wrote {', '.join(p.name for p in self.files)} in {self.directory} "
-                f"({self.precision})\nentry points: {', '.join(self.entry_points)}\n"
-                f"{self.spec['kind']}: {ps}")
-
-
-def _number(v) -> str:
-    """A parameter as the report shows it: ``20`` for 20.0, else the exact repr."""
-    if isinstance(v, float) and v.is_integer() and abs(v) < 1e15:
-        return str(int(v))
-    return repr(v)
+__all__ = ["generate_c"]
 
 
 # ---------------------------------------------------------------- entries
-@dataclass(frozen=True)
-class Entry:
-    """One entry point: its C name, the compiled law behind it and its vector labels."""
-
-    c_name: str
-    index: int
-    compiled: Controller | StatefulController   # a CompiledLaw or StatefulCompiledLaw
-    labels: tuple[str, str]
-
-    @property
-    def law(self):
-        return self.compiled.law
-
-    @property
-    def dims(self) -> tuple[int, int, int]:
-        law = self.law
-        return len(law.states), len(law.reference), len(law.exprs)
-
-    @property
-    def memory(self) -> tuple[str, ...]:
-        return tuple(m.name for m in self.law.memory)
-
-    @property
-    def start(self):
-        """``(expressions, direction symbol)`` of the memory from the reference, or None.
-
-        A stateful controller offers it as ``start_memory`` (the kinematic tracker: its
-        reference speed); generated C then has ``NAME_init_from_ref``."""
-        got = getattr(self.compiled, "start_memory", None) if self.memory else None
-        return got if got is not None and self.law.reference else None
-
-    def shape(self, name: str) -> ct.EntryShape:
-        nx, nr, nu = self.dims
-        return ct.EntryShape(name, self.c_name, f"{name}_law{self.index}", self.labels, nx, nr,
-                             nu, self.memory, tuple(i for i, _ in commanded_memory(self.law)))
-
-
-def c_entries(controller, name: str) -> list[Entry]:
-    """The entry points ``generate_c`` writes for ``controller`` (checked)."""
-    listed = getattr(controller, "codegen_entries", None)
-    pairs = listed() if listed is not None else (("_step" if controller.law.memory else "",
-                                                  controller),)
-    out = []
-    for i, (suffix, compiled) in enumerate(pairs):
-        label = getattr(compiled, "labels", ("state", "reference"))[1]
-        ref = {"goal": "goal", "ref": "ref"}.get(label, "r")
-        out.append(Entry(name + suffix, i, compiled, ("x", ref)))
-    if sum(bool(e.memory) for e in out) > 1:
-        raise CodegenError("One C file holds at most one stateful entry point.")
-    for e in out:
-        if not e.law.exprs:
-            raise CodegenError(f"{e.law.name!r} has no outputs; there is no command to "
-                               "generate C for.")
-        for m in e.memory:
-            check_identifier(m, f"memory field of {e.law.name!r}", derived=False)
-    return out
-
-
 def _constants(entries, name: str, prec: Precision) -> dict[str, tuple[str, float]]:
     """parameter name -> (C constant name, value), shared by all entries."""
     consts: dict[str, tuple[str, float]] = {}
@@ -360,10 +268,11 @@ def generate_c(controller, directory, name: str = "controller", force: bool = Fa
         :class:`~flatctl.compile.PoseController`, a :class:`~flatctl.compile.FlatTracker`
         (which writes its kinematic form too: entry points NAME and NAME_step), any
         law through :func:`~flatctl.compile.compile_law` (regulators and stateful laws
-        included; the :class:`~flatctl.compile.LQRTracker` takes its gains with the
-        reference row), or an :class:`~flatctl.compile.MPCTracker` (its solver pieces
+        included; the :class:`~flatctl.trackers.LQRTracker` takes its gains with the
+        reference row), or an :class:`~flatctl.trackers.MPCTracker` (its solver step
         through the same emitter; entry points NAME_init, NAME_init_from_ref, NAME_step
-        and the return code NAME_ERR_SOLVER: :mod:`flatctl.codegen._solver`).
+        and the return code NAME_ERR_SOLVER: :mod:`flatctl.codegen._solver_c`) -- any
+        :class:`~flatctl.compile.CTarget`.
     directory : path-like
         Created if missing.
     name : str
@@ -396,14 +305,9 @@ def generate_c(controller, directory, name: str = "controller", force: bool = Fa
     >>> out.entry_points  # doctest: +SKIP
     ('pose_controller',)
     """
-    if not (hasattr(controller, "law") and hasattr(controller, "function")):
-        raise CodegenError(f"generate_c needs a compiled controller (PoseController(), "
-                           f"FlatTracker(), compile_law(...), lqr_tracker(...), "
-                           f"mpc_tracker(...)); got {type(controller).__name__} "
-                           f"{controller!r:.40}. Fix: build the controller first.")
-    if getattr(controller, "solver", None) is not None:   # an MPC: solver pieces, own entries
-        from ._solver import write_solver_c
-        return write_solver_c(controller, directory, name, force, precision)
+    listed = target_entries(controller)
+    if isinstance(listed[0], SolverEntry):      # a solver step: its pieces and loop
+        return write_solver_c(controller, listed[0], directory, name, force, precision)
     name, prec = check_identifier(name), precision_of(precision)
     directory = Path(directory)
     paths = targets(directory, name)

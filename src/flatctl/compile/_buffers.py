@@ -10,14 +10,24 @@ check.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import Any, Protocol
 
 import numpy as np
 
 from ..errors import InputError
 
-if TYPE_CHECKING:
-    from ._compiled import _Compiled
+
+class _Compiled(Protocol):
+    """What a buffer set reads of the compiled law that owns it."""
+
+    @property
+    def law(self) -> Any: ...
+
+    _nx: int
+    _nr: int
+    _nu: int
+    _pvec: np.ndarray
+    _fast: Any
 
 __all__ = ["Buffers", "real_array"]
 
@@ -52,9 +62,9 @@ class Buffers:
                 # CasADi's stubs require the size argument, which CasADi itself makes
                 # optional; numpy's give ndarray __buffer__ only on Python >= 3.12
                 for i, arr in enumerate(args):
-                    buf.set_arg(i, memoryview(arr))  # type: ignore[call-arg, arg-type]
+                    buf.set_arg(i, memoryview(arr))  # type: ignore[arg-type]
                 for i, arr in enumerate(ress):
-                    buf.set_res(i, memoryview(arr))  # type: ignore[call-arg, arg-type]
+                    buf.set_res(i, memoryview(arr))  # type: ignore[arg-type]
                 self.keep.append(buf)  # the arrays and buffers live as long as the set
                 self.runs[given][phase] = run
         self.run_given, self.run_default = self.runs[True][0], self.runs[False][0]

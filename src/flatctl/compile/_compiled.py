@@ -64,9 +64,10 @@ import numpy as np
 
 from ..errors import CallError, CodegenError, FlatctlError, InputError, ModelError
 from ..laws import FeedbackLaw
-from . import _build as cbuild
+from .. import _c as cbuild
 from ._buffers import Buffers as _Buffers
 from ._buffers import real_array as _real_array
+from ._protocols import LawEntry, busy_error
 from ._range import commanded_memory
 from ._lowering import (
     baked_function,
@@ -182,9 +183,14 @@ class _Compiled:
         """``'c'`` when calls and batches run the law's compiled C, else ``'vm'``."""
         return "c" if self._native_path else "vm"
 
-    def codegen_entries(self) -> tuple[tuple[str, _Compiled], ...]:
-        """(suffix of the C entry point, compiled law) pairs :mod:`flatctl.codegen` writes."""
-        return (("_step" if self._law.memory else "", self),)
+    def c_entries(self) -> tuple[LawEntry, ...]:
+        """The C entry points :mod:`flatctl.codegen` writes (the :class:`CTarget` protocol):
+        this law, as ``NAME`` or, with memory, ``NAME_step``."""
+        return (LawEntry("_step" if self._law.memory else "", self, self._start_memory()),)
+
+    def _start_memory(self) -> tuple | None:
+        """``(memory expressions, direction symbol)`` for ``NAME_init_from_ref``, or None."""
+        return None
 
     def to_spec(self) -> dict:
         """What the C sidecar records; ``kind: 'law'`` cannot be rebuilt from it alone."""
@@ -530,9 +536,7 @@ class StatefulCompiledLaw(_Compiled):
             self._release()
 
     def _busy(self) -> CallError:
-        return CallError(f"{type(self).__name__} {self._law.name!r} is used from two threads "
-                         "at once; its memory is one trajectory. Fix: give each thread its own "
-                         "controller (controller.copy()).")
+        return busy_error(self)
 
     def _stop(self) -> None:
         """The memory after a failed step: commanded entries 0 (see :meth:`step`)."""

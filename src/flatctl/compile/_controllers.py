@@ -288,8 +288,7 @@ class KinematicTracker(StatefulCompiledLaw):
         ``m0`` (a number v0, or ``[v0]``)."""
         super().reset(None if m0 is None else np.atleast_1d(m0))
 
-    @property
-    def start_memory(self):
+    def _start_memory(self):
         """``((v0,), direction)``: the initial carried speed as an expression of the
         reference and the sign symbol (:func:`flatctl.laws.initial_speed_expr`), which
         generated C turns into ``NAME_init_from_ref(s, ref, direction)``."""
@@ -407,8 +406,9 @@ class FlatTracker(CompiledLaw):
         """(N, 2) controls (a, omega) for states (N, 4) and references (N, 6) or (6,)."""
         return super().batch(states, refs)
 
-    def codegen_entries(self):
-        return (("", self), ("_step", self.kinematic))
+    def c_entries(self):
+        """The static tracker as ``NAME`` and its kinematic form as ``NAME_step``."""
+        return (*CompiledLaw.c_entries(self), *self.kinematic.c_entries())
 
     def to_spec(self) -> dict:
         return {"kind": "tracker", "options": {"direction": self.direction},

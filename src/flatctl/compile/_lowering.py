@@ -27,9 +27,10 @@ import casadi as ca
 import numpy as np
 import sympy as sp
 
+from .. import _c as cbuild
+from .._c import checked_instructions, remember
 from . import _bridge as bridge
-from . import _build as cbuild
-from ._range import checked_instructions, range_operands
+from ._range import range_operands
 from ..symbolic import NUMPY_MODULES
 
 __all__ = ["PARALLEL_ROWS", "baked_function", "clear_caches", "default_threads",
@@ -252,10 +253,8 @@ def native_batch(entry, pvec, X, R, stride, U, threads) -> int:
     return min(found, default=-1)
 
 
-def clear_caches() -> None:
-    """Forget the laws' CasADi functions and the libraries loaded in this process; the
-    built libraries on disk stay and are reused by the next build of the same source."""
-    from ._mpc import _native_loaded    # the MPC's native steps (imported here: no cycle)
-    for cached in (generic_function, flagged_function, native, _reference_parts,
-                   _native_loaded):
-        cached.cache_clear()
+for _cached in (generic_function, flagged_function, native, _reference_parts):
+    remember(_cached)
+#: Forget the laws' CasADi functions and the libraries loaded in this process (every
+#: room's in-process caches); the built libraries on disk stay.
+clear_caches = cbuild.clear_caches

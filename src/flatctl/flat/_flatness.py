@@ -349,7 +349,14 @@ class FlatnessResult:
         """
         from ._flatsys import flat_system
 
-        return flat_system(self, direction=direction, params=params, name=name)
+        result = self
+        if direction is not None and direction not in (1, -1):
+            raise ModelError(f"direction must be +1 (forward) or -1 (backward); got "
+                             f"{direction!r}.")
+        par = self.parametrization
+        if par is not None and direction is not None and direction != par.direction:
+            result = flatness(self.system, list(self.outputs), direction=direction)
+        return flat_system(result, params=params, name=name)
 
     def __repr__(self) -> str:
         par = "none" if self.parametrization is None else (

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import re
 from collections.abc import Mapping
-from typing import TYPE_CHECKING
+from typing import Any
 
 import numpy as np
 import sympy as sp
@@ -29,8 +29,8 @@ import sympy as sp
 from ..errors import ModelError, NotFlatError
 from ..symbolic import NUMPY_MODULES
 
-if TYPE_CHECKING:
-    from ._flatness import FlatnessResult
+#: A :class:`~flatctl.flat.FlatnessResult` (this module is below the one that defines it).
+FlatnessResult = Any
 
 __all__ = ["flat_system"]
 
@@ -51,23 +51,18 @@ def _vector(fn, *args) -> np.ndarray:
     return np.array(np.broadcast_arrays(*fn(*args)), dtype=float).reshape(-1)
 
 
-def flat_system(result: FlatnessResult, *, direction: int | None = None,
-                params: Mapping[str, float] | None = None, name: str | None = None):
-    """``control.flatsys.FlatSystem`` of a :class:`~flatctl.flat.FlatnessResult`.
+def flat_system(result: FlatnessResult, *, params: Mapping[str, float] | None = None,
+                name: str | None = None):
+    """``control.flatsys.FlatSystem`` of a :class:`~flatctl.flat.FlatnessResult` in the
+    driving direction of its parametrization.
 
-    See :meth:`FlatnessResult.to_control`, which calls this.
+    See :meth:`FlatnessResult.to_control`, which calls this (after re-deriving the
+    parametrization for another direction).
     """
     from control.flatsys import FlatSystem
 
-    from ._flatness import flatness
-
     sys = result.system
     par = result.parametrization
-    if direction is not None and direction not in (1, -1):
-        raise ModelError(f"direction must be +1 (forward) or -1 (backward); got {direction!r}.")
-    if par is not None and direction is not None and direction != par.direction:
-        result = flatness(sys, list(result.outputs), direction=direction)
-        par = result.parametrization
     if par is None:
         raise NotFlatError(f"The flatness of {sys.name!r} for outputs "
                            f"({', '.join(result.output_names)}) has no parametrization "

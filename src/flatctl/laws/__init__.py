@@ -3,19 +3,14 @@
 Owns :class:`FeedbackLaw` -- the one object every later stage consumes -- and the laws of
 the chapter: the pose law (3.10)/(3.11) of Example 3.2.1 on the polar system (3.9) and
 in the goal frame, and the flatness tracker (3.4) of Example 3.1.1 with its kinematic
-(stateful) form; the other tracker families of section 3.1: the time-varying LQR law
-u = sat(u_d - K (x - x_d)) with its gains passed in the reference row (:func:`lqr_law`), and
-the definition of the nonlinear MPC tracker (:func:`predictive_law`,
-:class:`PredictiveLaw`: weights, horizon, bounds, symbol layouts; its solver is built by
-:mod:`flatctl.compile`).
+(stateful) form. The tracker families of section 3.1 that need more than one formula (the
+time-varying LQR, the MPC) live in :mod:`flatctl.trackers`.
 
 May import: :mod:`flatctl.errors`, :mod:`flatctl.symbolic`, :mod:`flatctl.verify`,
 :mod:`flatctl.flat`. No CasADi, no python-control.
 """
 
 from ..symbolic import DIAGNOSTIC_NAMES, FeedbackLaw
-from ._lqr import lqr_law, reference_symbols, tracking_outputs
-from ._mpc import COUNTERS, PredictiveLaw, check_weights, predictive_law
 from ._pose import (
     POSE_RHO_EPS,
     pose_feedback_law,
@@ -36,27 +31,20 @@ from ._tracking import (
 )
 
 __all__ = [
-    "COUNTERS",
     "DIAGNOSTIC_NAMES",
     "DIRECTION",
     "POSE_RHO_EPS",
     "TRACKER_OMEGA_MAX",
     "TRACKER_V_MAX",
     "FeedbackLaw",
-    "PredictiveLaw",
-    "check_weights",
     "extended_unicycle_tracking_law",
     "initial_speed",
     "initial_speed_expr",
     "kinematic_tracking_law",
-    "lqr_law",
     "pose_feedback_law",
     "pose_law",
     "pose_lyapunov",
     "pose_polar_map",
     "pose_system",
-    "predictive_law",
-    "reference_symbols",
     "tracking_law",
-    "tracking_outputs",
 ]

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import ModelError
-from ..laws import COUNTERS, tracking_outputs
+from ..trackers import COUNTERS, tracking_outputs
 from . import _inputs as _setup
 from ._results import SimulationResult
 from ._simulate import simulate

@@ -34,7 +34,8 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from ..compile import casadi_source, find_compiler, load_shared, rk4_function, source_tag
+from .._c import casadi_source, find_compiler, load_shared, source_tag
+from ..compile import rk4_function
 from ..errors import CodegenError, InputError, ModelError
 
 __all__ = ["BACKENDS", "CFLAGS", "CHUNK_STEPS", "MAX_INLINE_INSTRUCTIONS", "ChunkedMap", "Rollout",

@@ -143,7 +143,7 @@ def run(plan: _Plan, x0, W, X=None, label: str = ""):
 def _warn_solver_fallbacks(controller, M: np.ndarray) -> None:
     """A controller whose memory ends in the solver counters (an MPC) warns when a QP of
     the run was not solved and the documented fallback input was applied."""
-    from ..laws import COUNTERS
+    from ..trackers import COUNTERS
     names = tuple(getattr(getattr(controller, "law", None), "memory_names", ()) or ())
     if names[-3:] != COUNTERS or not M.shape[0] or M.shape[1] < 3:
         return

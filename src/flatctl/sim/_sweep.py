@@ -53,7 +53,7 @@ def _factory(controller, backend: str):
     if isinstance(recipe, tuple) and len(recipe) == 2 and callable(recipe[0]):
         return RecipeFactory(recipe)
     if hasattr(controller, "law") and hasattr(controller, "function"):
-        from ..compile import CONTROLLER_KINDS, CompiledLaw, StatefulCompiledLaw
+        from ..compile import CompiledLaw, CONTROLLER_KINDS, StatefulCompiledLaw
         spec = controller.to_spec() if callable(getattr(controller, "to_spec", None)) else {}
         if spec.get("kind") in CONTROLLER_KINDS:
             return SpecFactory(spec)

@@ -26,8 +26,8 @@ from collections.abc import Mapping
 
 import sympy as sp
 
-from ..errors import ModelError
-from ..symbolic import FeedbackLaw, System
+from ...errors import ModelError
+from ...symbolic import FeedbackLaw, System
 
 __all__ = ["lqr_law", "reference_symbols", "tracking_outputs"]
 

@@ -1,4 +1,4 @@
-"""C building blocks shared by :mod:`flatctl.compile` and :mod:`flatctl.codegen`.
+"""C building blocks shared by compiled laws, trackers and :mod:`flatctl.codegen`.
 
 - :func:`find_compiler`: the system C compiler (``$CC``, else ``cc``, else ``gcc``).
 - :func:`cache_dir`: where built libraries are kept (``$FLATCTL_CACHE_DIR``, else the
@@ -14,7 +14,7 @@
 
 The cache behind :func:`build_shared` is trusted only as far as it is private: owner and
 mode checks, a SHA-256 record per library, a private fallback folder
-(:mod:`flatctl.compile._cache`). Every exported symbol carries the identity of what was
+(:mod:`flatctl._c._cache`). Every exported symbol carries the identity of what was
 compiled (:func:`source_tag`: e.g. ``pose_<hash>_fast``, ``flatctl_rollout_<hash>_4096``),
 and :func:`load_shared` refuses (and rebuilds) a library without the symbols expected, so
 two laws are never confused.
@@ -40,25 +40,38 @@ from ._cache import STALE_SECONDS, cache_dir
 
 __all__ = [
     "DOUBLE_P",
+    "FAST_MATH_FLAGS",
     "SHARED_FLAGS",
     "STALE_SECONDS",
+    "STRICT_C_FLAGS",
     "STRICT_FLAGS",
     "batch_kernel",
     "bind_batch",
+    "build_library",
     "build_shared",
     "cache_dir",
     "casadi_source",
     "compile_command",
     "find_compiler",
     "load_shared",
+    "require_compiler",
     "run_compiler",
     "source_tag",
 ]
 
-#: The warning-free standard the generated C must meet.
+#: The warning-free standard of the C flatctl builds for itself (native laws, rollouts).
 STRICT_FLAGS = ("-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2")
+#: The warning-free standard generated C meets (the verifier builds it with these).
+STRICT_C_FLAGS = ("-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-pedantic", "-Wconversion",
+                  "-Wshadow", "-Wdouble-promotion", "-Wcast-qual", "-Wstrict-prototypes",
+                  "-Wmissing-prototypes", "-Wfloat-conversion")
 #: Extra flags for a shared library loaded with ctypes.
 SHARED_FLAGS = ("-shared", "-fPIC")
+#: Flags that, given to gcc (before 13) at link time, pull in ``crtfastmath.o``: its
+#: constructor sets flush-to-zero / denormals-are-zero for the whole process that loads the
+#: library, changing every later float result there. :func:`build_library` compiles with
+#: them and links without them.
+FAST_MATH_FLAGS = ("-ffast-math", "-Ofast", "-funsafe-math-optimizations")
 
 #: ctypes type of ``double *``.
 DOUBLE_P = ctypes.POINTER(ctypes.c_double)
@@ -81,6 +94,41 @@ def find_compiler() -> str | None:
         if name and shutil.which(name):
             return shutil.which(name)
     return None
+
+
+def require_compiler(compiler: str | None = None) -> str:
+    """``compiler`` (default :func:`find_compiler`) when it runs here, else a CodegenError
+    that names what was looked for and the fix."""
+    compiler = compiler or find_compiler()
+    if compiler is None or shutil.which(compiler) is None:
+        raise CodegenError(f"No C compiler found ({compiler or '$CC, cc, gcc'}); cannot build "
+                           "the generated C. Fix: install gcc or set CC.")
+    return compiler
+
+
+def build_library(compiler: str, sources: Sequence[Path], library: Path,
+                  flags: Sequence[str], include: Path, folder: Path, what: str) -> None:
+    """Build the shared ``library`` from C ``sources`` (headers from ``include``) with
+    ``flags`` plus :data:`SHARED_FLAGS`, for loading with ctypes.
+
+    The one build of generated C (the verifier, the self-test harness, the benchmarks, the
+    tests): :data:`FAST_MATH_FLAGS` reach the compile step only -- objects are compiled in
+    ``folder`` and linked without them, so the library never changes the floating-point
+    mode of the process that loads it.
+    """
+    if not any(f in FAST_MATH_FLAGS for f in flags):
+        run_compiler(compile_command(compiler, sources, library,
+                                     (*flags, *SHARED_FLAGS, f"-I{include}")), what)
+        return
+    objects = []
+    for src in sources:
+        obj = folder / (Path(src).stem + ".o")
+        run_compiler([compiler, *flags, "-fPIC", f"-I{include}", "-c", str(src), "-o",
+                      str(obj)], Path(src).name)
+        objects.append(obj)
+    link = [f for f in flags if f not in FAST_MATH_FLAGS and not f.startswith(("-W", "-std",
+                                                                             "-pedantic"))]
+    run_compiler(compile_command(compiler, objects, library, (*link, *SHARED_FLAGS)), what)
 
 
 def _silence_unused(source: str) -> str:

@@ -20,106 +20,19 @@ its reference.
 from __future__ import annotations
 
 import functools
-import math
 from collections.abc import Mapping
 
-import casadi as ca
 import numpy as np
 
-from ..errors import InputError, ModelError
-from ..laws import lqr_law
-from ..laws import check_weights
-from ..symbolic import System
-from ._compiled import CompiledLaw
-from ._integrators import rk4_function
+from ...compile import CompiledLaw
+from ...errors import InputError, ModelError
+from ...symbolic import System
+from .._common import (bounds_key, check_reference, check_weights, discrete_jacobians,
+                       sample_times, uniform_step)
+from ._law import lqr_law
 from ._riccati import dare_gains, riccati_gains
 
-__all__ = ["LQRTracker", "discrete_jacobians", "lqr_tracker", "sample_times", "tv_lqr_gains"]
-
-
-@functools.lru_cache(maxsize=32)
-def _jacobian_function(sys: System) -> ca.Function:
-    """``(x, u, p, h) -> (A, B, x_next)`` of the RK4 step, through the one bridge."""
-    x, u = ca.SX.sym("x", sys.nstates), ca.SX.sym("u", sys.ninputs)
-    p, h = ca.SX.sym("p", len(sys.parameters)), ca.SX.sym("h")
-    nxt = rk4_function(sys)(x, u, p, h)
-    return ca.Function("flatctl_rk4_jacobians", [x, u, p, h],
-                       [ca.jacobian(nxt, x), ca.jacobian(nxt, u), nxt],
-                       ["x", "u", "p", "h"], ["A", "B", "x_next"])
-
-
-def discrete_jacobians(sys: System, X: np.ndarray, U: np.ndarray, h: float, params=()
-                       ) -> tuple[np.ndarray, np.ndarray]:
-    """A (n, nx, nx) and B (n, nx, nu) of the RK4 step at the columns of X (nx, n), U (nu, n).
-
-    Examples
-    --------
-    >>> from flatctl.symbolic import unicycle
-    >>> A, B = discrete_jacobians(unicycle(), np.zeros((3, 1)), np.array([[1.0], [0.0]]), 0.1)
-    >>> (A[0].round(3) + 0.0).tolist(), (B[0].round(3) + 0.0).tolist()
-    ([[1.0, 0.0, 0.0], [0.0, 1.0, 0.1], [0.0, 0.0, 1.0]], [[0.1, 0.0], [0.0, 0.005], [0.0, 0.1]])
-    """
-    n, nx, nu = X.shape[1], sys.nstates, sys.ninputs
-    p = np.asarray(params, dtype=float).reshape(-1, 1)
-    A, B, _ = _jacobian_function(sys)(X, U, p, h)
-    A = np.asarray(A).reshape(nx, n, nx).transpose(1, 0, 2)
-    B = np.asarray(B).reshape(nx, n, nu).transpose(1, 0, 2)
-    return np.ascontiguousarray(A), np.ascontiguousarray(B)
-
-
-def sample_times(reference, dt: float) -> np.ndarray:
-    """t_k = k dt, k = 0 .. floor(tf / dt): the sample times of a reference (as simulate's)."""
-    if isinstance(dt, bool) or not isinstance(dt, (int, float)) or not 0 < dt < math.inf:
-        raise ModelError(f"dt must be a finite number > 0 (s); got {dt!r}. Fix: e.g. dt=0.1.")
-    return np.arange(math.floor(reference.tf / dt + 1e-9) + 1) * float(dt)
-
-
-def _check_reference(sys: System, reference) -> None:
-    if not isinstance(sys, System):
-        raise ModelError(f"The tracker needs a flatctl System; got {type(sys).__name__} "
-                         f"{sys!r:.60}. Fix: e.g. flatctl.builtin('extended-unicycle') or "
-                         "load_model(FILE).system.")
-    if not (hasattr(reference, "at") and hasattr(reference, "system")):
-        raise ModelError(f"The reference must be a Trajectory (x_d(t), u_d(t): "
-                         f"flatctl.plan(...)); got {type(reference).__name__}.")
-    theirs = reference.system
-    if (theirs.state_names, theirs.input_names) != (sys.state_names, sys.input_names):
-        raise ModelError(f"The reference is a trajectory of {theirs.name!r} (states "
-                         f"{list(theirs.state_names)}, inputs {list(theirs.input_names)}), not "
-                         f"of {sys.name!r} {list(sys.state_names)}. Fix: plan on {sys.name!r}.")
-
-
-def _bounds_key(bounds) -> tuple:
-    """``{name: (lo, hi)}`` as a sorted tuple (a cache key), each entry a pair."""
-    if bounds is not None and not isinstance(bounds, Mapping):
-        raise ModelError(f"bounds must be a mapping {{name: (lo, hi)}}; got "
-                         f"{type(bounds).__name__}. Fix: e.g. bounds={{'a': (-0.5, 0.5)}}.")
-    out = []
-    for k, v in dict(bounds or {}).items():
-        if isinstance(v, (str, bytes)) or not hasattr(v, "__len__") or len(v) != 2:
-            raise ModelError(f"bounds[{k!r}] must be a pair (lo, hi); got {v!r}. Fix: e.g. "
-                             f"bounds={{{k!r}: (-1.0, 1.0)}}.")
-        out.append((k, tuple(v)))
-    return tuple(sorted(out))
-
-
-def _uniform_step(times: np.ndarray) -> float:
-    try:
-        times = np.asarray(times, dtype=float)
-    except (TypeError, ValueError):
-        raise InputError(f"times must be sample times in seconds; got {times!r:.60}.") from None
-    if times.ndim != 1 or times.size < 2:
-        raise InputError(f"times must be at least two equally spaced sample times (the gains "
-                         f"of a grid); got shape {times.shape}. Fix: e.g. "
-                         "numpy.arange(0, tf, dt).")
-    if not np.all(np.isfinite(times)):
-        raise InputError(f"times must be finite; got {times[~np.isfinite(times)][:3]}.")
-    steps = np.diff(times)
-    h = float(steps.mean())
-    if not (h > 0 and np.allclose(steps, h, rtol=1e-9, atol=1e-12)):
-        raise InputError(f"times must be equally spaced (one gain per sample of a sampled-data "
-                         f"loop); got steps from {steps.min():.6g} to {steps.max():.6g} s.")
-    return h
+__all__ = ["LQRTracker", "lqr_tracker", "tv_lqr_gains"]
 
 
 def tv_lqr_gains(sys: System, reference, Q, R, *, dt: float | None = None, times=None,
@@ -169,7 +82,7 @@ def tv_lqr_gains(sys: System, reference, Q, R, *, dt: float | None = None, times
     >>> t.tolist(), K.shape, bool(K[0, 0, 0] > 0)
     ([0.0, 0.5, 1.0, 1.5, 2.0], (5, 2, 3), True)
     """
-    _check_reference(sys, reference)
+    check_reference(sys, reference)
     Qm, Rm = check_weights(sys, Q, R)
     Qfm = Qm if Qf is None else check_weights(sys, Qf, R)[0]
     if times is None:
@@ -178,7 +91,7 @@ def tv_lqr_gains(sys: System, reference, Q, R, *, dt: float | None = None, times
                              "dt=0.1.")
         times = sample_times(reference, dt)
     times = np.asarray(times, dtype=float)
-    h = _uniform_step(times)
+    h = uniform_step(times)
     p = reference.params if params is None else np.asarray(params, dtype=float)
     X, U = reference.at(times)
     A, B = discrete_jacobians(sys, X, U, h, p)
@@ -222,8 +135,8 @@ class LQRTracker(CompiledLaw):
 
     def __init__(self, sys: System, reference, Q, R, *, dt: float, bounds=None, Qf=None,
                  frozen: bool = False, outputs=None, backend: str = "auto"):
-        _check_reference(sys, reference)
-        key = _bounds_key(bounds)
+        check_reference(sys, reference)
+        key = bounds_key(bounds)
         law, values = _law(sys, key, None if outputs is None else tuple(outputs))
         super().__init__(law, values, backend=backend, labels=("state", "ref"))
         self.system, self.trajectory = sys, reference

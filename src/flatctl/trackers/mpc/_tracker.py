@@ -1,245 +1,41 @@
-"""The nonlinear MPC tracker of section 3.1, compiled: multiple shooting, Gauss-Newton RTI or
-SQP, flatctl's own Riccati interior point, native C.
+"""The nonlinear MPC tracker of section 3.1 as a controller: :class:`MPCTracker`.
 
-One step of :class:`MPCTracker` (the problem is :class:`flatctl.laws.PredictiveLaw`):
+The problem is :class:`~flatctl.trackers.mpc.PredictiveLaw`, the solver
+:class:`~flatctl.trackers.mpc.MPCSolver` (multiple shooting, Gauss-Newton RTI or SQP,
+flatctl's own Riccati interior point). The tracker runs the solver's step as native C (the
+C toolchain's :class:`~flatctl._c.IterativeStep`, loaded as a CasADi external behind a
+``FunctionBuffer``) or in CasADi's VM without a compiler, carries the warm start and the
+counters between samples (:class:`~flatctl.compile.StatefulController`), gives the
+reference rows at the sample times (the window x_d, u_d over the horizon and the
+terminal weight), and describes its C to :mod:`flatctl.codegen` (:meth:`c_entries`).
 
-1. **linearize** (SX): at the warm start z_bar (the last plan shifted by one step) with
-   x_0 = x measured, A_j, B_j = the exact Jacobians of the RK4 step of
-   :func:`flatctl.compile.rk4_function` (the step planning and simulation use) and
-   c_j = F(x_bar_j, u_bar_j) - A_j x_bar_j - B_j u_bar_j; the cost is already quadratic, so
-   Gauss-Newton's Hessian is exact: Q, R and the terminal P of the reference row;
-2. **solve the QP** by :class:`flatctl.compile._riccati.StageQP`: an interior start from
-   the warm primal and dual (:meth:`~flatctl.compile._riccati.StageQP.start`), then at
-   most ``iterations`` Riccati-based Mehrotra iterations, each returning the iterate's
-   complementarity mu and largest dynamics residual; the QP stops early once mu <=
-   :data:`EXIT_MU` and the residual <= :data:`RES_TOL` (``early_exit=False``: never);
-3. ``method="rti"`` stops there (the real-time iteration: one QP per step);
-   ``method="sqp"`` repeats 1-2 ``sqp_iterations`` times at the new iterate (full steps,
-   the SQP solution when it has converged);
-4. **finish** (SX): the QP is *solved* when every iterate entry is finite, the
-   complementarity is at most :data:`MU_TOL` and the residual at most :data:`RES_TOL`.
-   Then u = the plan's first input; else the **fallback**: u = the previous plan's input
-   for this step (the first input of z_bar), and the previous plan is kept, shifted. Either
-   way u is clipped into the input bounds (a solved QP's u is strictly inside them, so
-   nothing is clipped; every clip is counted), and the memory becomes the plan shifted by
-   one step with the counters ``status`` (0 solved, 1 fallback), ``fails``, ``clips``.
-
-The composed step ``(x, r, m, dt) -> (u, m_next)`` is one CasADi Function (MX calling the
-SX pieces; the iterations after the first behind a CasADi conditional, a branch in C);
-the Python path runs it as C, built
-like every compiled law (:func:`flatctl.compile.casadi_source`,
-:func:`flatctl.compile.build_shared`, a CasADi ``external`` behind a ``FunctionBuffer``)
--- or in CasADi's VM without a compiler. :func:`flatctl.codegen.generate_c` writes the same
-pieces with flatctl's own emitter (:attr:`MPCTracker.solver`).
+Threads: the memory is one trajectory, so ``step`` and ``reset`` refuse to run while
+another thread is inside them (a :class:`~flatctl.errors.CallError`); each thread that
+steps takes its own tracker (:meth:`MPCTracker.copy`), as for the compiled laws.
 """
 
 from __future__ import annotations
 
-import functools
-import hashlib
+import copy as _copy
 import math
+import threading
 import warnings
 from collections.abc import Mapping
-from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
 
-from ..errors import CallError, CodegenError, InputError, ModelError
-from ..laws import COUNTERS, PredictiveLaw, predictive_law
-from ..symbolic import System, plain_number
-from . import _build as cbuild
-from . import _mpc_c
-from ._integrators import rk4_function
-from ._lqr import _check_reference, _uniform_step, discrete_jacobians
-from ._riccati import StageQP, riccati_gains
+from ..._c import find_compiler
+from ...compile import busy_error, rk4_function
+from ...errors import CallError, CodegenError, InputError, ModelError
+from ...symbolic import System, plain_number
+from .._common import check_reference, discrete_jacobians, uniform_step
+from ..lqr import riccati_gains
+from ._entry import solver_entry
+from ._problem import COUNTERS, PredictiveLaw, predictive_law
+from ._solver import EXIT_MU, ITERATIONS, METHODS, SQP_ITERATIONS, MPCSolver, build_solver
 
-__all__ = ["EXIT_MU", "ITERATIONS", "METHODS", "MU_TOL", "RES_TOL", "SQP_ITERATIONS", "MPCSolver",
-           "MPCTracker", "mpc_tracker"]
-
-#: Interior-point iterations per QP (each one Riccati factorization and two solves).
-ITERATIONS = 10
-#: SQP iterations per step of ``method="sqp"``.
-SQP_ITERATIONS = 8
-#: A QP counts as solved when its complementarity is at most this ...
-MU_TOL = 1e-6
-#: ... and the linearized dynamics hold within this (their largest violation).
-RES_TOL = 1e-6
-#: A QP stops iterating once its complementarity is at most this (ten times below
-#: MU_TOL, so a QP that stops is solved with a margin) and its residual at most RES_TOL.
-EXIT_MU = 1e-7
-#: The interior start: bounded entries at least this fraction of their gap inside ...
-START_MARGIN = 1e-3
-#: ... and multipliers at least START_MU over their slack.
-START_MU = 1e-2
-#: Accepted ``method`` values.
-METHODS = ("rti", "sqp")
-
-
-def _fixed_entries(J: ca.SX) -> np.ndarray:
-    """The Jacobian's constant entries (0 for structural zeros), NaN where it varies."""
-    out = np.zeros(J.shape)
-    for i in range(J.shape[0]):
-        for j in range(J.shape[1]):
-            e = J[i, j]
-            out[i, j] = float(e) if e.is_constant() else np.nan
-    return out
-
-
-@dataclass(frozen=True, eq=False)
-class MPCSolver:
-    """The SX pieces of one MPC step (see the module) and how they are composed.
-
-    ``linearize(z_bar, x, r) -> d``, ``start(z, ll, lu) -> (z, ll, lu)``,
-    ``iteration(z, ll, lu, d) -> (z, ll, lu, mu, res)``,
-    ``finish(z, ll, lu, m, ok) -> (u, m_next)``; at most ``iterations`` interior-point
-    iterations per QP (exactly that many when ``exit_mu`` is None), ``outer`` QPs per
-    step (1 for RTI).
-    """
-
-    law: PredictiveLaw
-    qp: StageQP
-    linearize: ca.Function
-    start: ca.Function
-    iteration: ca.Function
-    finish: ca.Function
-    iterations: int
-    outer: int
-    exit_mu: float | None = EXIT_MU
-
-    @property
-    def sizes(self) -> dict[str, int]:
-        law, (il, _), (ih, _) = self.law, self.qp.lower, self.qp.upper
-        return {"nx": law.nx, "nu": law.nu, "nr": len(law.reference), "nm": len(law.memory),
-                "nz": law.nz, "nl": int(il.size), "nh": int(ih.size), "nd": self.qp.nd}
-
-    # ------------------------------------------------------------ C (flatctl's emitter)
-    def c_pieces(self, name: str, prec) -> list[str]:
-        """The static C functions of the pieces (:mod:`flatctl.compile._mpc_c`)."""
-        return _mpc_c.solver_pieces(self, name, prec)
-
-    def c_loop(self, name: str, indent: str = "    ") -> list[str]:
-        """The C lines of the step's QPs, the loop of :meth:`step_function`."""
-        return _mpc_c.solver_loop(self, name, indent)
-
-    def c_defines(self, name: str) -> str:
-        """``NAME_MU_TOL``, ``NAME_RES_TOL`` and (with an exit) ``NAME_EXIT_MU``."""
-        return _mpc_c.tolerances(self, name)
-
-    def c_multipliers(self, index: str) -> str:
-        """``, ll[index], lu[index]`` for the multiplier arrays the problem has."""
-        return _mpc_c.multipliers(self, index)
-
-    def c_iterates(self, memory: str, indent: str = "    ") -> tuple[str, list[str]]:
-        """(the two iterates' arrays to declare as double, the lines loading the first
-        from the carried memory ``memory``)."""
-        return _mpc_c.iterate_arrays(self), _mpc_c.load_iterate(self, memory, indent)
-
-    def guarded_iteration(self) -> ca.Function:
-        """``(done, z, ll, lu, mu, res, d) -> (z, ll, lu, mu, res)``: the iteration when
-        ``done`` is 0, the iterate unchanged when 1 (a CasADi conditional: in C a branch,
-        so a converged QP costs nothing more)."""
-        n = self.sizes
-        z, ll, lu = (ca.MX.sym(k, n[s]) for k, s in (("z", "nz"), ("ll", "nl"), ("lu", "nh")))
-        mu, res, d = ca.MX.sym("mu"), ca.MX.sym("res"), ca.MX.sym("d", n["nd"])
-        args = [z, ll, lu, mu, res, d]
-        run = ca.Function("flatctl_ipm_run", args, self.iteration.call([z, ll, lu, d]))
-        keep = ca.Function("flatctl_ipm_keep", args, [z, ll, lu, mu, res])
-        return ca.Function.conditional("flatctl_ipm_guarded", [run], keep)
-
-    def step_function(self, name: str = "flatctl_mpc_step") -> ca.Function:
-        """``(x, r, m, dt) -> (u, m_next)`` as one MX Function (dt is checked, not used:
-        the model's step is the tracker's dt).
-
-        Each QP runs at most ``iterations`` interior-point iterations; with ``exit_mu``
-        set, it stops after the first iterate whose complementarity is at most
-        ``exit_mu`` and whose dynamics residual is at most :data:`RES_TOL` (the C of
-        :func:`flatctl.codegen.generate_c` breaks out of its loop on the same test)."""
-        n = self.sizes
-        x, r = ca.MX.sym("x", n["nx"]), ca.MX.sym("r", n["nr"])
-        m, dt = ca.MX.sym("m", n["nm"]), ca.MX.sym("dt")
-        z = m[:n["nz"]]
-        ll, lu = m[n["nz"]:n["nz"] + n["nl"]], m[n["nz"] + n["nl"]:n["nz"] + n["nl"] + n["nh"]]
-        mu = res = ca.MX(0)
-        exit_mu, guarded = self.exit_mu, self.guarded_iteration()
-        for _ in range(self.outer):
-            d = self.linearize(z, x, r)
-            z, ll, lu = self.start(z, ll, lu)
-            z, ll, lu, mu, res = self.iteration(z, ll, lu, d)
-            for _ in range(self.iterations - 1):
-                if exit_mu is None:
-                    z, ll, lu, mu, res = self.iteration(z, ll, lu, d)
-                else:
-                    done = ca.logic_and(mu <= exit_mu, res <= RES_TOL)
-                    z, ll, lu, mu, res = guarded(done, z, ll, lu, mu, res, d)
-        size = ca.sum1(ca.fabs(z)) + ca.sum1(ca.fabs(ll)) + ca.sum1(ca.fabs(lu))
-        ok = ca.logic_and(ca.logic_and(mu <= MU_TOL, res <= RES_TOL), size < 1e300)
-        u, m_next = self.finish(z, ll, lu, m, ok)
-        return ca.Function(name, [x, r, m, dt], [u, m_next], ["x", "r", "m", "dt"],
-                           ["u", "m_next"])
-
-
-def _linearize(law: PredictiveLaw, qp: StageQP, params) -> ca.Function:
-    sys, nx, nu, N = law.system, law.nx, law.nu, law.N
-    zb, x, r = ca.SX.sym("z_bar", law.nz), ca.SX.sym("x", nx), ca.SX.sym("r", len(law.reference))
-    w = nx + nu
-    us = [zb[k * w:k * w + nu] for k in range(N)]
-    xs = [x] + [zb[k * w + nu:(k + 1) * w] for k in range(N)]
-    xd = [r[j * nx:(j + 1) * nx] for j in range(N + 1)]
-    ud = [r[nx * (N + 1) + j * nu:nx * (N + 1) + (j + 1) * nu] for j in range(N)]
-    P = ca.reshape(r[nx * (N + 1) + nu * N:], nx, nx)
-    P = 0.5 * (P + P.T)
-    step = rk4_function(sys)
-    xv, uv = ca.SX.sym("xv", nx), ca.SX.sym("uv", nu)
-    nxt = step(xv, uv, ca.DM(list(params)), law.dt)
-    jac = ca.Function("flatctl_mpc_jac", [xv, uv], [ca.jacobian(nxt, xv), ca.jacobian(nxt, uv),
-                                                     nxt])
-    A, B, c = [], [], []
-    for k in range(N):
-        a, b, f = jac(xs[k], us[k])
-        A.append(a)
-        B.append(b)
-        c.append(f - ca.mtimes(a, xs[k]) - ca.mtimes(b, us[k]))
-    q = [-ca.mtimes(law.Q, xd[k]) for k in range(1, N)] + [-ca.mtimes(P, xd[N])]
-    rr = [-ca.mtimes(law.R, ud[k]) for k in range(N)]
-    d = qp.pack(x, A, B, c, q, rr, P)
-    return ca.Function("flatctl_mpc_linearize", [zb, x, r], [d], ["z_bar", "x", "r"], ["d"])
-
-
-def _finish(law: PredictiveLaw, qp: StageQP) -> ca.Function:
-    nz, nu, N = law.nz, law.nu, law.N
-    (il, _), (ih, _) = qp.lower, qp.upper
-    nl, nh = il.size, ih.size
-    z, ll, lu = ca.SX.sym("z", nz), ca.SX.sym("ll", nl), ca.SX.sym("lu", nh)
-    m, ok = ca.SX.sym("m", len(law.memory)), ca.SX.sym("ok")
-    zb, llb, lub = m[:nz], m[nz:nz + nl], m[nz + nl:nz + nl + nh]
-    status, fails, clips = m[-3], m[-2], m[-1]
-    pick = lambda a, b: ca.if_else(ok, a, b)
-    u_raw = pick(z[:nu], zb[:nu])
-    parts = []
-    for i in range(nu):          # clip on the finite sides only (C holds no infinity)
-        ui = u_raw[i]
-        if math.isfinite(law.u_lo[i]):
-            ui = ca.fmax(ui, float(law.u_lo[i]))
-        if math.isfinite(law.u_hi[i]):
-            ui = ca.fmin(ui, float(law.u_hi[i]))
-        parts.append(ui)
-    u = ca.vertcat(*parts)
-    clipped = ca.SX(0)
-    for i in range(nu):
-        clipped = ca.fmax(clipped, u[i] != u_raw[i])
-
-    def shifted(v, per_stage):
-        if per_stage == 0:
-            return v
-        return ca.vertcat(v[per_stage:], v[v.numel() - per_stage:])
-    w = nz // N
-    m_next = ca.vertcat(shifted(pick(z, zb), w), shifted(pick(ll, llb), nl // N),
-                        shifted(pick(lu, lub), nh // N), 1 - ok, fails + 1 - ok,
-                        clips + clipped)
-    del status
-    return ca.Function("flatctl_mpc_finish", [z, ll, lu, m, ok], [u, m_next],
-                       ["z", "ll", "lu", "m", "ok"], ["u", "m_next"])
+__all__ = ["MPCTracker", "mpc_tracker"]
 
 
 def _plant_params(sys: System, reference, params) -> tuple[float, ...]:
@@ -289,36 +85,6 @@ def _terminal(sys: System, terminal) -> np.ndarray:
     return P
 
 
-#: The exported name of the native step (one per library: each tracker loads its own).
-NATIVE_NAME = "flatctl_mpc_step"
-
-
-@dataclass(frozen=True)
-class _NativeKey:
-    """What the native C of a solver is made of, by digest (equal pieces, equal C)."""
-
-    digest: str
-    solver: MPCSolver = field(compare=False, hash=False)
-
-
-@functools.lru_cache(maxsize=16)
-def _native_loaded(key: _NativeKey) -> ca.Function:
-    path = cbuild.build_shared(_mpc_c.native_source(key.solver, NATIVE_NAME), "flatctl_mpc")
-    return ca.external(NATIVE_NAME, str(path))
-
-
-def _native(solver: MPCSolver) -> ca.Function:
-    """The step as the emitter's C (:func:`flatctl.compile._mpc_c.native_source`) in a
-    cached shared library, loaded as a CasADi external. Writing the C takes ~0.5 s for
-    N = 20; a tracker whose pieces serialize to the same text (~40 ms to tell) reuses the
-    library loaded in this process."""
-    text = "".join(f.serialize() for f in (solver.linearize, solver.start, solver.iteration,
-                                           solver.finish))
-    text += repr((sorted(solver.sizes.items()), solver.iterations, solver.outer,
-                  solver.exit_mu))
-    return _native_loaded(_NativeKey(hashlib.sha256(text.encode()).hexdigest(), solver))
-
-
 class MPCTracker:
     """Nonlinear MPC tracking a reference (see the module); made by :func:`mpc_tracker`.
 
@@ -347,7 +113,7 @@ class MPCTracker:
                  iterations: int = ITERATIONS, sqp_iterations: int = SQP_ITERATIONS,
                  terminal=None, outputs=None, params=None, backend: str = "auto",
                  early_exit: bool = True):
-        _check_reference(sys, reference)
+        check_reference(sys, reference)
         if method not in METHODS:
             raise ModelError(f"method must be one of {METHODS}; got {method!r}. Fix: 'rti' "
                              "(one QP per step) or 'sqp' (iterated).")
@@ -368,31 +134,20 @@ class MPCTracker:
         self.dt, self.N = float(dt), int(N)
         self.plant_params = _plant_params(sys, reference, params)
         self.terminal = None if terminal is None else _terminal(sys, terminal)
-        self._solver = self._build_solver(iterations, 1 if method == "rti" else sqp_iterations,
-                                          EXIT_MU if early_exit else None)
+        self._solver = build_solver(self._law, self.plant_params, iterations,
+                                    1 if method == "rti" else sqp_iterations,
+                                    EXIT_MU if early_exit else None)
         self._mx = self._solver.step_function()
         self._function, self._backend = self._compiled(backend)
         self._setup_buffers()
         self._rows_cache: dict = {}
 
     # ------------------------------------------------------------ building
-    def _build_solver(self, iterations: int, outer: int, exit_mu: float | None) -> MPCSolver:
-        law = self._law
-        step = rk4_function(self.system)
-        xv, uv = ca.SX.sym("x", law.nx), ca.SX.sym("u", law.nu)
-        nxt = step(xv, uv, ca.DM(list(self.plant_params)), law.dt)
-        A_fixed, B_fixed = _fixed_entries(ca.jacobian(nxt, xv)), _fixed_entries(
-            ca.jacobian(nxt, uv))
-        qp = StageQP(law.nx, law.nu, law.N, A_fixed, B_fixed, law.Q, law.R, *law.bounded())
-        return MPCSolver(law, qp, _linearize(law, qp, self.plant_params),
-                         qp.start(START_MARGIN, START_MU), qp.iteration(),
-                         _finish(law, qp), iterations, outer, exit_mu)
-
     def _compiled(self, backend: str):
-        if backend == "vm" or (backend == "auto" and cbuild.find_compiler() is None):
+        if backend == "vm" or (backend == "auto" and find_compiler() is None):
             return self._mx, "vm"
         try:
-            return _native(self._solver), "c"
+            return self._solver.c_step.native(), "c"
         except CodegenError as exc:
             if backend == "c":
                 raise
@@ -400,12 +155,14 @@ class MPCTracker:
                           stacklevel=3)
             return self._mx, "vm"
 
-    def _setup_buffers(self) -> None:
+    def _setup_buffers(self, mem: tuple[np.ndarray, np.ndarray] | None = None) -> None:
         n = self._solver.sizes
+        self._guard = threading.Lock()
         self._x, self._r, self._dt = np.zeros(n["nx"]), np.zeros(n["nr"]), np.zeros(1)
         self._u = np.zeros(n["nu"])
-        self._mem = (np.zeros(n["nm"]), np.zeros(n["nm"]))
-        self._phase, self._memory_set = 0, False
+        self._mem = mem or (np.zeros(n["nm"]), np.zeros(n["nm"]))
+        if mem is None:
+            self._phase, self._memory_set = 0, False
         self._buffers, self._runs = [], []
         for phase in (0, 1):
             buf, run = self._function.buffer()
@@ -476,11 +233,24 @@ class MPCTracker:
 
     def reset(self, m0=None) -> None:
         """Forget the memory (None: cold start from the next reference row) or set it."""
-        if m0 is None:
-            self._memory_set = False
-            return
-        self._mem[self._phase][...] = self._vector(m0, self._mem[0].size, "memory")
-        self._memory_set = True
+        if not self._guard.acquire(False):
+            raise busy_error(self)
+        try:
+            if m0 is None:
+                self._memory_set = False
+                return
+            self._mem[self._phase][...] = self._vector(m0, self._mem[0].size, "memory")
+            self._memory_set = True
+        finally:
+            self._guard.release()
+
+    def copy(self) -> MPCTracker:
+        """An independent tracker with the same solver and native step, its own buffers
+        and guard, and its own memory (starting from this one's): what each thread that
+        steps needs."""
+        new = _copy.copy(self)
+        new._setup_buffers((self._mem[0].copy(), self._mem[1].copy()))
+        return new
 
     @property
     def memory(self) -> np.ndarray | None:
@@ -521,15 +291,20 @@ class MPCTracker:
                 and math.isfinite(dt) and abs(dt - self.dt) <= 1e-9 * self.dt):
             raise InputError(f"The MPC predicts with dt = {self.dt!r} s; step got dt = {dt!r}. "
                              "Fix: run it at its own sample time.")
-        self._load(self._x, x, "state")
-        self._load(self._r, r, "reference row")
-        phase = self._phase
-        if not self._memory_set:
-            self._mem[phase][...] = self.initial_memory(self._r)
-        self._dt[0] = self.dt
-        self._runs[phase]()
-        self._phase, self._memory_set = 1 - phase, True
-        return self._u.copy()
+        if not self._guard.acquire(False):
+            raise busy_error(self)
+        try:
+            self._load(self._x, x, "state")
+            self._load(self._r, r, "reference row")
+            phase = self._phase
+            if not self._memory_set:
+                self._mem[phase][...] = self.initial_memory(self._r)
+            self._dt[0] = self.dt
+            self._runs[phase]()
+            self._phase, self._memory_set = 1 - phase, True
+            return self._u.copy()
+        finally:
+            self._guard.release()
 
     def __call__(self, x, r=None) -> np.ndarray:
         raise CallError("MPCTracker carries a warm start between samples: call "
@@ -567,11 +342,11 @@ class MPCTracker:
         cost-to-go at the window's end along the same reference, P = Q at its last time,
         or the fixed ``terminal``). ``reference`` None: the tracker's."""
         reference = self.trajectory if reference is None else reference
-        _check_reference(self.system, reference)
+        check_reference(self.system, reference)
         times = np.asarray(times, dtype=float)
-        if times.size > 1 and abs(_uniform_step(times) - self.dt) > 1e-9 * self.dt:
+        if times.size > 1 and abs(uniform_step(times) - self.dt) > 1e-9 * self.dt:
             raise ModelError(f"The MPC predicts with dt = {self.dt!r} s but the samples are "
-                             f"{_uniform_step(times)!r} s apart. Fix: simulate with dt="
+                             f"{uniform_step(times)!r} s apart. Fix: simulate with dt="
                              f"{self.dt!r}, or build the tracker for that dt.")
         key = (id(reference), times.size, float(times[0]))
         hit = self._rows_cache.get(key)
@@ -614,6 +389,12 @@ class MPCTracker:
         return (np.hstack([X, np.array(xs).T]),
                 np.hstack([U, np.repeat(u.reshape(-1, 1), (~inside).sum(), axis=1)]))
 
+    # ------------------------------------------------------------ C
+    def c_entries(self) -> tuple:
+        """One :class:`~flatctl.compile.SolverEntry`: the solver step as C
+        (``NAME_init``, ``NAME_init_from_ref``, ``NAME_step``)."""
+        return (solver_entry(self),)
+
     def to_spec(self) -> dict:
         law = self._law
         return {"kind": "mpc", "law": law.name,
@@ -634,7 +415,7 @@ def mpc_tracker(sys: System, reference, Q, R, *, N: int, dt: float,
                 iterations: int = ITERATIONS, sqp_iterations: int = SQP_ITERATIONS,
                 terminal=None, outputs=None, params=None,
                 backend: str = "auto", early_exit: bool = True) -> MPCTracker:
-    """Nonlinear MPC along ``reference`` for any model (see :mod:`flatctl.compile._mpc`).
+    """Nonlinear MPC along ``reference`` for any model (see :mod:`flatctl.trackers.mpc`).
 
     Parameters
     ----------

@@ -1,14 +1,14 @@
-"""C for the MPC tracker: its solver pieces through flatctl's emitter, in one C file.
+"""C for a solver step (a :class:`~flatctl.compile.SolverEntry`, e.g. the MPC tracker's), in
+one C file.
 
-:func:`flatctl.codegen.generate_c` writes an :class:`~flatctl.compile.MPCTracker` here:
-the SX pieces of :attr:`MPCTracker.solver` (linearization, interior start, one
-Riccati-based interior-point iteration, dynamics residual, finish) each become one static
-straight-line function (:func:`flatctl.compile.emit_function`, the emitter of every
-law), and the entry points loop over them: the interior point runs at most ``iterations``
-iterations, so a step has a known worst-case cost; it breaks out once the QP is solved
-(the tracker's ``early_exit``, the same test as the Python step's), else it runs them all
-with no branch on data beyond the checks. Double precision only (the interior point
-drives slacks to 1e-9 and below).
+:func:`flatctl.codegen.generate_c` writes a controller whose entry is a solver step here:
+its SX pieces (the C toolchain's :class:`~flatctl._c.IterativeStep`: linearization,
+interior start, one iteration, finish) each become one static straight-line function
+(the emitter of every law), and the entry points loop over them: at most ``iterations``
+iterations, so a step has a known worst-case cost; it breaks out once the subproblem is
+solved (the same test as the Python step's), else it runs them all with no branch on data
+beyond the checks. Double precision only (the interior point drives slacks to 1e-9 and
+below).
 
 Entry points (``NAME.h`` documents them; the conventions of the other laws):
 
@@ -19,12 +19,14 @@ Entry points (``NAME.h`` documents them; the conventions of the other laws):
   non-finite x, ref or carried state, bad dt, a non-finite finish) with u = 0 and the
   carried state unchanged;
 - ``int NAME_init_from_ref(NAME_state *s, const double ref[NR])``: the cold start (the
-  plan is the reference window) -- call it before the first step;
+  entry's ``cold_start``: for the MPC the plan is the reference window) -- call it before
+  the first step;
 - ``void NAME_init(NAME_state *s, const double m0[NM])``: set the carried state
-  (warm start and counters) as Python's ``MPCTracker.memory`` holds it.
+  (warm start and counters) as the Python controller's ``memory`` holds it.
 
-``NAME_test.c`` holds vectors computed by the Python tracker (:func:`solver_vectors`);
-:func:`verify_solver_c` compares the built C with the Python tracker on many rows.
+``NAME_test.c`` holds vectors computed by the entry's independent reference
+(:func:`solver_vectors`); :func:`verify_solver_c` compares the built C with it on many
+rows.
 """
 
 from __future__ import annotations
@@ -32,25 +34,31 @@ from __future__ import annotations
 import ctypes
 import hashlib
 import json
-import shutil
 import tempfile
+from collections.abc import Mapping
 from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
+from .._c import (
+    SHARED_FLAGS,
+    STRICT_C_FLAGS,
+    build_library,
+    check_identifier,
+    emit_function,
+    finiteness_helpers,
+    include_guard,
+    precision_of,
+    require_compiler,
+)
+from .._files import ensure_folder, write_file, write_files
 from .._version import __version__
-from ..compile import SHARED_FLAGS, compile_command, find_compiler, run_compiler
-from ..compile._lqr import sample_times
-from ..compile._mpc import RES_TOL
+from ..compile import SolverEntry
 from ..errors import CodegenError, OutputExistsError
 from . import _templates as ct
-from ..compile import finiteness_helpers
-from ._harness import STRICT_C_FLAGS
-from .._files import ensure_folder, write_file, write_files
 from ._kit import c_conflicts, kit_files, kit_owned
-from ._names import check_identifier, include_guard
-from ..compile import precision_of
+from ._reports import CodegenResult, VerifyReport
 from ._sidecar import SIDECAR_FORMAT, check_matching, read_sidecar, targets
 
 __all__ = ["SOLVER_ATOL", "SOLVER_CODES", "solver_vectors", "verify_solver_c",
@@ -72,14 +80,14 @@ SOLVER_ATOL = 1e-7
 
 
 # ---------------------------------------------------------------- C text
-def _step_entry(solver, name: str) -> str:
-    n, up = solver.sizes, name.upper()
+def _step_entry(entry: SolverEntry, name: str) -> str:
+    step = entry.step
+    n, up = step.sizes, name.upper()
     nz, nl, nh = n["nz"], n["nl"], n["nh"]
-    arrays, load = solver.c_iterates("s->m")
-    cur = solver.c_multipliers("cur")
+    cur = step.multipliers("cur")
     lines = [f"int {name}_step({name}_state *s, const double x[{up}_NX], "
              f"const double ref[{up}_NR], double dt, double u[{up}_NU])", "{",
-             f"  double out[{up}_NU] = {{0.0}};", f"  double {arrays};",
+             f"  double out[{up}_NU] = {{0.0}};", f"  double {step.iterate_arrays()};",
              f"  double d[{n['nd']}], mn[{up}_NM], mu[1] = {{0.0}}, res[1] = {{0.0}};",
              "  int rc, o, k, cur = 0, ok;", f"  if (!u) return {up}_ERR_NULL;",
              f"  if (!s || !x || !ref) rc = {up}_ERR_NULL;",
@@ -87,10 +95,10 @@ def _step_entry(solver, name: str) -> str:
              f"  else if ({name}_bad_n(ref, {up}_NR)) rc = {up}_ERR_REF;",
              f"  else if ({name}_bad_n(s->m, {up}_NM)) rc = {up}_ERR_MEMORY;",
              f"  else if ({name}_bad(dt) || !(dt > 0.0)) rc = {up}_ERR_DT;", "  else {",
-             *load]
-    # the loop of MPCSolver.step_function (the same lines as the tracker's native C); the
-    # solved test on the exponent bits, which -ffast-math cannot fold away
-    lines += [*solver.c_loop(name, "    "),
+             *step.load_iterate("s->m", "    ")]
+    # the loop of the step (the same lines as the tracker's native C); the solved test on
+    # the exponent bits, which -ffast-math cannot fold away
+    lines += [*step.loop(name, "    "),
               f"    ok = !{name}_bad_n(z[cur], {nz})"
               + (f" && !{name}_bad_n(ll[cur], {nl})" if nl else "")
               + (f" && !{name}_bad_n(lu[cur], {nh})" if nh else "")
@@ -106,43 +114,46 @@ def _step_entry(solver, name: str) -> str:
     return "\n".join(lines)
 
 
-def _init_entries(solver, name: str) -> str:
+def _cold_start(entry: SolverEntry, name: str) -> str:
+    """``NAME_cold_start(ref, m0)``: the entry's cold start through the emitter."""
+    n = entry.step.sizes
+    text, _ = emit_function(entry.cold_start, name=name, function=f"{name}_cold_start",
+                            signature=f"const double r[{n['nr']}], double m0[{n['nm']}]",
+                            inputs=[lambda nz: f"r[{nz}]"], arguments=["r"], outputs=["m0"],
+                            prec=precision_of("double"), checks=False)
+    return text
+
+
+def _init_entries(name: str) -> str:
     up = name.upper()
-    law = solver.law
-    nx, nu, N = law.nx, law.nu, law.N
-    w = nx + nu
     return "\n".join([
         f"void {name}_init({name}_state *s, const double m0[{up}_NM])", "{",
         "  if (s && m0) memcpy(s->m, m0, sizeof s->m);", "}", "",
         f"int {name}_init_from_ref({name}_state *s, const double ref[{up}_NR])", "{",
-        "  int j, i;", f"  if (!s) return {up}_ERR_NULL;",
+        "  int i;", f"  if (!s) return {up}_ERR_NULL;",
         f"  for (i = 0; i < {up}_NM; ++i) s->m[i] = 0.0;",
         f"  if (!ref) return {up}_ERR_NULL;",
         f"  if ({name}_bad_n(ref, {up}_NR)) return {up}_ERR_REF;",
-        f"  for (j = 0; j < {N}; ++j) {{",
-        f"    for (i = 0; i < {nu}; ++i) s->m[j * {w} + i] = ref[{nx * (N + 1)} + j * {nu} + i];",
-        f"    for (i = 0; i < {nx}; ++i) s->m[j * {w} + {nu} + i] = ref[(j + 1) * {nx} + i];",
-        "  }", f"  return {up}_OK;", "}", ""])
+        f"  (void){name}_cold_start(ref, s->m);", f"  return {up}_OK;", "}", ""])
 
 
-def _header(controller, name: str) -> str:
-    solver = controller.solver
-    n, up, guard = solver.sizes, name.upper(), include_guard(name)
+def _header(entry: SolverEntry, name: str) -> str:
+    n, up, guard = entry.step.sizes, name.upper(), include_guard(name)
     codes = "\n".join(f"#define {up}_{s} {v}" for s, v, _ in SOLVER_CODES)
     docs = "\n".join(f" *   {up}_{s} = {v}: {d}" for s, v, d in SOLVER_CODES)
     sizes = "\n".join(f"#define {up}_{k.upper()} {v}" for k, v in
                       (("nx", n["nx"]), ("nu", n["nu"]), ("nr", n["nr"]), ("nm", n["nm"])))
-    return (f"/*\n{_doc(controller, name)}\n *\n * Return codes:\n{docs}\n */\n"
+    return (f"/*\n{_doc(entry, name)}\n *\n * Return codes:\n{docs}\n */\n"
             f"#ifndef {guard}\n#define {guard}\n\n#ifdef __cplusplus\nextern \"C\" {{\n#endif\n\n"
             f"{codes}\n\n/* Sizes: state, command, reference row, carried state. */\n{sizes}\n"
-            + solver.c_defines(name) + "\n"
-            f"/* The carried state: the plan (shifted), the bound multipliers and the counters\n"
-            f"   status, fails, clips (the layout of MPCTracker.memory). */\n"
+            + entry.step.defines(name) + "\n"
+            f"/* The carried state: the warm start (shifted), the bound multipliers and the\n"
+            f"   counters (the layout of the Python controller's memory). */\n"
             f"typedef struct {{ double m[{up}_NM]; }} {name}_state;\n\n"
             + "\n".join(f"{p};" for p in _prototypes(name)) + "\n"
             f"/* Runs the test vectors of {name}_test.c on this target: 0 when all pass. */\n"
             f"int {name}_selftest(void);\n\n#ifdef __cplusplus\n}}\n#endif\n\n"
-            f"#endif /* {guard} */\n").replace("model units", "model units")
+            f"#endif /* {guard} */\n")
 
 
 def _prototypes(name: str) -> list[str]:
@@ -153,94 +164,47 @@ def _prototypes(name: str) -> list[str]:
             f"const double ref[{up}_NR], double dt, double u[{up}_NU])"]
 
 
-def _doc(controller, name: str) -> str:
-    law, solver = controller.law, controller.solver
+def _doc(entry: SolverEntry, name: str) -> str:
     casadi_version = ca.__version__  # type: ignore[attr-defined]  # missing from CasADi's stubs
-    method = ("Gauss-Newton real-time iteration (one QP per step)" if solver.outer == 1 else
-              f"SQP, {solver.outer} QPs per step")
-    bounds = ", ".join(f"{k} in [{a}, {b}]" for k, (a, b) in law.to_json()["bounds"].items())
-    iterations = (f"{solver.iterations} iterations (fixed)" if solver.exit_mu is None else
-                  f"at most {solver.iterations} iterations (it stops once mu <= "
-                  f"{solver.exit_mu!r} and the residual <= {RES_TOL!r})")
     lines = [f" * {name}: generated by flatctl {__version__} (CasADi {casadi_version}), "
-             "precision double.", " *",
-             f" * Nonlinear MPC of {law.system.name!r}: multiple shooting over N = {law.N} "
-             f"RK4 steps of dt = {law.dt!r} s,", f" * {method}; each QP by a Riccati-based "
-             f"interior point, {iterations}.",
-             f" *   bounds: {bounds or 'none'}",
-             f" *   Q = {law.Q.tolist()}", f" *   R = {law.R.tolist()}",
-             f" *   x     = {{{', '.join(law.state_names)}}} (measured state)",
-             f" *   ref   = x_d at t, t+dt, ..., t+N dt ({law.nx} x {law.N + 1}), u_d at t .. "
-             f"t+(N-1) dt ({law.nu} x {law.N}), then the",
-             f" *           terminal weight P ({law.nx} x {law.nx}): MPCTracker.reference_rows",
-             f" *   u     = {{{', '.join(law.outputs)}}}"]
-    lines += [f" *   note: {g}" for g in law.guards]
+             "precision double.", " *", *(f" * {line}" for line in entry.doc)]
     return "\n".join(lines).replace("*/", "* /")
 
 
-def _source(controller, name: str, prec) -> str:
-    solver = controller.solver
-    head = (f"/*\n{_doc(controller, name)}\n *\n * Build: cc -std=c99 -O2 -c {name}.c (link "
+def _source(entry: SolverEntry, name: str, prec) -> str:
+    head = (f"/*\n{_doc(entry, name)}\n *\n * Build: cc -std=c99 -O2 -c {name}.c (link "
             "with -lm). Finiteness is tested on the exponent bits (holds under -ffast-math).\n"
             " */\n#include <float.h>\n#include <math.h>\n#include <stdint.h>\n#include <string.h>\n"
             f"#include \"{name}.h\"\n\n{prec.static_assertion(name)}\n")
     return (head + finiteness_helpers(name, prec, vectors=True, nan=False) + "\n"
-            + "\n".join(solver.c_pieces(name, prec)) + "\n/* ---- entry points ---- */\n"
-            + _init_entries(solver, name) + "\n" + _step_entry(solver, name))
+            + "\n".join(entry.step.pieces(name, prec)) + "\n" + _cold_start(entry, name)
+            + "\n/* ---- entry points ---- */\n" + _init_entries(name) + "\n"
+            + _step_entry(entry, name))
 
 
 # ---------------------------------------------------------------- vectors
-def _rows(controller, n: int, seed: int):
-    """(X, R, M) rows along the tracker's reference: the Python tracker run with input
-    noise and state offsets, its memory before each step (warm starts of every kind)."""
-    traj, dt = controller.trajectory, controller.dt
-    times = sample_times(traj, dt)
-    rows = controller.reference_rows(None, times)
-    rng = np.random.default_rng(seed)
-    fn = controller.vm_function      # CasADi's VM: independent of the emitter's C
-    from ..compile import rk4_function
-    step = rk4_function(controller.system)
-    X: list[np.ndarray] = []
-    R: list[np.ndarray] = []
-    M: list[np.ndarray] = []
-    while len(X) < n:
-        k0 = int(rng.integers(0, max(1, len(times) - 12)))
-        x = np.array(traj.at(times[k0])[0]) + rng.normal(0, 0.1, controller.law.nx)
-        m = controller.initial_memory(rows[k0])
-        for k in range(k0, min(k0 + 10, len(times))):
-            X.append(x.copy())
-            R.append(rows[k])
-            M.append(m.copy())
-            u, m = (np.asarray(v).ravel() for v in fn(x, rows[k], m, dt))
-            w = rng.normal(0, 0.3, u.size)
-            x = np.asarray(step(x, u + w, controller.plant_params, dt)).ravel()
-            if len(X) >= n:
-                break
-    return np.array(X), np.array(R), np.array(M)
-
-
-def _expected(controller, X, R, M):
-    fn, dt = controller.vm_function, controller.dt
+def _expected(entry: SolverEntry, X, R, M):
+    fn, dt = entry.reference, entry.dt
     us, ms = [], []
     for x, r, m in zip(X, R, M):
         u, mn = fn(x, r, m, dt)
         us.append(np.asarray(u).ravel())
         ms.append(np.asarray(mn).ravel())
     U, MN = np.array(us), np.array(ms)
-    codes = np.where(MN[:, -3] == 0, _CODE["OK"], _CODE["ERR_SOLVER"])
+    codes = np.where(MN[:, entry.status] == 0, _CODE["OK"], _CODE["ERR_SOLVER"])
     return U, MN, codes
 
 
-def solver_vectors(controller, n: int = 6, seed: int = 13) -> list[dict]:
-    """Test vectors: rows of the Python tracker (x, ref, m -> u, m_next, code), and bad rows
+def solver_vectors(entry: SolverEntry, n: int = 6, seed: int = 13) -> list[dict]:
+    """Test vectors: rows of the reference (x, ref, m -> u, m_next, code), and bad rows
     (NaN in x, ref, m; dt <= 0) with their codes."""
-    X, R, M = _rows(controller, n, seed)
-    U, MN, codes = _expected(controller, X, R, M)
-    out = [{"x": X[k], "r": R[k], "m": M[k], "dt": controller.dt, "rc": int(codes[k]),
+    X, R, M = entry.rows(n, seed)
+    U, MN, codes = _expected(entry, X, R, M)
+    out = [{"x": X[k], "r": R[k], "m": M[k], "dt": entry.dt, "rc": int(codes[k]),
             "poison": (0, 0, 0), "want": np.r_[U[k], MN[k]]} for k in range(len(X))]
     zero = np.zeros(U.shape[1])
     for slot, code in ((0, "ERR_STATE"), (1, "ERR_REF"), (2, "ERR_MEMORY")):
-        out.append({"x": X[0], "r": R[0], "m": M[0], "dt": controller.dt, "rc": _CODE[code],
+        out.append({"x": X[0], "r": R[0], "m": M[0], "dt": entry.dt, "rc": _CODE[code],
                     "poison": (slot, 0, 1), "want": np.r_[zero, M[0]]})
     out.append({"x": X[0], "r": R[0], "m": M[0], "dt": 0.0, "rc": _CODE["ERR_DT"],
                 "poison": (0, 0, 0), "want": np.r_[zero, M[0]]})
@@ -251,9 +215,9 @@ def _literal(v: float) -> str:
     return repr(float(v)) if np.isfinite(v) else "0.0"
 
 
-def _selftest(controller, name: str) -> str:
+def _selftest(entry: SolverEntry, name: str) -> str:
     up = name.upper()
-    rows = solver_vectors(controller)
+    rows = solver_vectors(entry)
     arr = lambda v: "{" + ", ".join(_literal(a) for a in np.ravel(v)) + "}"
     fields = (f"double x[{up}_NX]; double r[{up}_NR]; double m[{up}_NM]; double dt; int rc; "
               f"int poison[3]; double want[{up}_NU + {up}_NM];")
@@ -262,7 +226,7 @@ def _selftest(controller, name: str) -> str:
                                           "{" + ", ".join(map(str, v["poison"])) + "}",
                                           arr(v["want"])]) + "}" for v in rows)
     return (f"/*\n * {name}_test.c: on-target self-test of {name}.c, {len(rows)} vectors computed "
-            f"by the Python MPCTracker.\n * {name}_selftest() returns 0 when every vector "
+            f"by the Python controller.\n * {name}_selftest() returns 0 when every vector "
             "passes, else 1 + the index of the first failure.\n * Host: cc -std=c99 "
             f"-D{up}_SELFTEST_MAIN {name}.c {name}_test.c -lm\n */\n"
             "#include <math.h>\n#include <stdint.h>\n#include <string.h>\n"
@@ -298,16 +262,16 @@ def _selftest(controller, name: str) -> str:
 
 
 # ---------------------------------------------------------------- writer
-def _readme(controller, name: str) -> str:
-    up, law = name.upper(), controller.law
-    lines = [f"## {name} (mpc, double)", "",
+def _readme(entry: SolverEntry, kind: str, name: str) -> str:
+    up = name.upper()
+    lines = [f"## {name} ({kind}, double)", "",
              f"Files: `{name}.c`, `{name}.h` (the API), `{name}_test.c` (self-test), "
              f"`{name}.json`. Build: `cc -std=c99 -O2 -c {name}.c`, link `-lm`.", "", "```c",
              *(p + ";" for p in _prototypes(name)), f"int {name}_selftest(void);", "```", "",
-             f"Nonlinear MPC of `{law.system.name}` (N = {law.N}, dt = {law.dt} s). Call "
+             f"{entry.doc[0].rstrip(',')} (dt = {entry.dt} s). Call "
              f"`{name}_init_from_ref(&s, ref)` once, then `{name}_step(&s, x, ref, dt, u)` "
-             "every sample with the reference row of that sample (x_d over the horizon, u_d, "
-             "the terminal weight: `MPCTracker.reference_rows` in Python).", "",
+             "every sample with the reference row of that sample (the controller's "
+             "`reference_rows` in Python).", "",
              "Return codes:", ""]
     lines += [f"- `{up}_{s}` = {v}: {d}" for s, v, d in SOLVER_CODES]
     lines += ["", "On an input error u = 0 and the carried state is unchanged; on "
@@ -316,13 +280,13 @@ def _readme(controller, name: str) -> str:
     return "\n".join(lines)
 
 
-def write_solver_c(controller, directory, name: str, force: bool, precision: str):
-    """Write the MPC's C files, sidecar and kit (see the module); a CodegenResult."""
-    from ._writer import CodegenResult
+def write_solver_c(controller, entry: SolverEntry, directory, name: str, force: bool,
+                   precision: str) -> CodegenResult:
+    """Write the solver step's C files, sidecar and kit (see the module)."""
     name, prec = check_identifier(name), precision_of(precision)
     if prec.name != "double":
-        raise CodegenError("The MPC's interior point needs double precision (its slacks reach "
-                           "1e-9 and below). Fix: precision='double'.")
+        raise CodegenError("A solver step's interior point needs double precision (its "
+                           "slacks reach 1e-9 and below). Fix: precision='double'.")
     directory = Path(directory)
     paths = targets(directory, name)
     existing = c_conflicts(directory, name)
@@ -330,8 +294,7 @@ def write_solver_c(controller, directory, name: str, force: bool, precision: str
         raise OutputExistsError(f"{existing[0]} exists already; nothing was written. Fix: "
                                 "pass force=True (CLI: --force) to overwrite, or choose "
                                 "another name or directory.")
-    texts = [_source(controller, name, prec), _header(controller, name),
-             _selftest(controller, name)]
+    texts = [_source(entry, name, prec), _header(entry, name), _selftest(entry, name)]
     casadi_version = ca.__version__  # type: ignore[attr-defined]  # missing from CasADi's stubs
     spec = controller.to_spec()
     sidecar = {"format": SIDECAR_FORMAT, "flatctl": __version__, "casadi": casadi_version,
@@ -339,11 +302,11 @@ def write_solver_c(controller, directory, name: str, force: bool, precision: str
                "entry_points": [{"function": f"{name}_step", "stateful": True,
                                  "init_from_ref": True,
                                  "prototypes": [p + ";" for p in _prototypes(name)]}],
-               "sizes": controller.solver.sizes, "shift_pairs": [], "numerical_limits": {},
+               "sizes": dict(entry.step.sizes), "shift_pairs": [], "numerical_limits": {},
                "float_estimate": None,
                "sha256": {p.name: hashlib.sha256(t.encode()).hexdigest()
                           for p, t in zip(paths, texts)},
-               "readme": _readme(controller, name)}
+               "readme": _readme(entry, spec["kind"], name)}
     texts.append(json.dumps(sidecar, indent=2, allow_nan=False) + "\n")
     ensure_folder(directory)
     # all the files or none (checked first, temp + fsync + rename, links never followed)
@@ -368,23 +331,27 @@ def _harness(name: str) -> str:
 
 
 def _build(directory: Path, name: str, compiler, flags, build_dir):
-    compiler = compiler or find_compiler()
-    if compiler is None or shutil.which(compiler) is None:
-        raise CodegenError(f"No C compiler found ({compiler or '$CC, cc, gcc'}); cannot build "
-                           "the generated C. Fix: install gcc or set CC.")
+    compiler = require_compiler(compiler)
     flags = tuple(STRICT_C_FLAGS if flags is None else flags)
     temp = tempfile.TemporaryDirectory(prefix="flatctl-c-") if build_dir is None else None
-    folder = Path(temp.name if temp is not None else build_dir)
-    folder.mkdir(parents=True, exist_ok=True)
+    folder = ensure_folder(temp.name if temp is not None else build_dir)
     harness = folder / f"{name}_harness.c"
     write_file(harness, _harness(name), force=True)
     lib = folder / f"lib{name}_harness.so"
-    run_compiler(compile_command(compiler, [directory / f"{name}.c", harness], lib,
-                                 (*flags, *SHARED_FLAGS, f"-I{directory}")), f"{name}.c")
-    return ctypes.CDLL(str(lib)), temp, Path(compiler).name, (*flags, *SHARED_FLAGS)
+    try:
+        build_library(compiler, [directory / f"{name}.c", harness], lib, flags, directory,
+                      folder, f"{name}.c")
+        loaded = ctypes.CDLL(str(lib))
+    except (CodegenError, OSError) as exc:
+        if temp is not None:
+            temp.cleanup()
+        if isinstance(exc, CodegenError):
+            raise
+        raise CodegenError(f"The built library {lib.name} cannot be loaded: {exc}") from None
+    return loaded, temp, Path(compiler).name, (*flags, *SHARED_FLAGS)
 
 
-def run_solver_c(lib, sizes: dict, X, R, M, DT):
+def run_solver_c(lib, sizes: Mapping[str, int], X, R, M, DT):
     """(U, M_next, codes) of the built C on rows (each from a fresh NAME_init(s, M[k]))."""
     n = len(X)
     P = lambda a: np.ascontiguousarray(a, dtype=float).ctypes.data_as(ctypes.c_void_p)
@@ -396,20 +363,21 @@ def run_solver_c(lib, sizes: dict, X, R, M, DT):
     return U, MN, RC.astype(int)
 
 
-def verify_solver_c(directory, name: str, controller, *, n_random: int = 400, seed: int = 0,
-                    build_dir=None, compiler=None, flags=None):
-    """Build the MPC's C with the strict flags and compare it with the Python tracker on
-    ``n_random`` rows along its reference (and bad rows): a VerifyReport."""
-    from ._verify import VerifyReport
+def verify_solver_c(directory, name: str, controller, entry: SolverEntry, *,
+                    n_random: int = 400, seed: int = 0, build_dir=None, compiler=None,
+                    flags=None) -> VerifyReport:
+    """Build the solver step's C with the strict flags and compare it with the entry's
+    independent reference on ``n_random`` rows along the controller's reference (and bad
+    rows)."""
     directory, name = Path(directory), check_identifier(name)
     data = read_sidecar(directory, name)
     check_matching(controller, data, targets(directory, name)[3])
     lib, temp, compiler_name, used = _build(directory, name, compiler, flags, build_dir)
     try:
-        sizes = controller.solver.sizes
-        X, R, M = _rows(controller, n_random, seed)
-        U, MN, codes = _expected(controller, X, R, M)
-        Uc, MNc, RCc = run_solver_c(lib, sizes, X, R, M, np.full(len(X), controller.dt))
+        sizes = entry.step.sizes
+        X, R, M = entry.rows(n_random, seed)
+        U, MN, codes = _expected(entry, X, R, M)
+        Uc, MNc, RCc = run_solver_c(lib, sizes, X, R, M, np.full(len(X), entry.dt))
         P, C = np.hstack([U, MN]), np.hstack([Uc, MNc])
         err = np.abs(C - P)
         scaled = err / np.maximum(1.0, np.abs(P))
@@ -418,7 +386,7 @@ def verify_solver_c(directory, name: str, controller, *, n_random: int = 400, se
         bad = np.flatnonzero(scaled.max(axis=1) > SOLVER_ATOL)
         failures += [f"{name}_step: C {Uc[k].tolist()} vs Python {U[k].tolist()} at row {k} "
                      f"(max scaled error {scaled[k].max():.3g})" for k in bad[:3]]
-        vec = solver_vectors(controller, n=1, seed=seed)[1:]
+        vec = solver_vectors(entry, n=1, seed=seed)[1:]
         for v in vec:
             x, r, m = v["x"].copy(), v["r"].copy(), v["m"].copy()
             slot, i, kind = v["poison"]
@@ -434,10 +402,11 @@ def verify_solver_c(directory, name: str, controller, *, n_random: int = 400, se
         worst = {"entry": f"{name}_step", "x": X[k].tolist(), "c": Uc[k].tolist(),
                  "python": U[k].tolist(), "abs_error": float(err[k].max())}
         rel = np.where(P != 0, err / np.where(P != 0, np.abs(P), 1.0), 0.0)
-        return VerifyReport(name, (controller.law.name,), float(err.max()), float(rel.max()),
+        law_name = getattr(controller.law, "name", name)
+        return VerifyReport(name, (law_name,), float(err.max()), float(rel.max()),
                             float(scaled.max()), len(X), len(vec), compiler_name, used,
                             not failures, worst, tuple(failures[:10]),
-                            reference="the Python MPCTracker (its MX step in CasADi's VM)",
+                            reference="the Python controller (its step in CasADi's VM)",
                             tolerance={"atol_scaled": SOLVER_ATOL}, n_refused=len(vec),
                             n_fallback=int((codes == _CODE["ERR_SOLVER"]).sum()))
     finally:

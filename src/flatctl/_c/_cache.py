@@ -43,8 +43,8 @@ from pathlib import Path
 
 from ..errors import CodegenError
 
-__all__ = ["LOCK", "STALE_SECONDS", "cache_dir", "cache_folder", "discard", "fallback_for",
-           "install", "verified"]
+__all__ = ["LOCK", "STALE_SECONDS", "cache_dir", "cache_folder", "clear_caches", "discard",
+           "fallback_for", "install", "remember", "verified"]
 
 #: A build folder in the cache older than this (seconds) is left over from a killed build.
 STALE_SECONDS = 3600.0
@@ -325,3 +325,23 @@ def install(built: Path, library: Path) -> None:
     os.replace(built, library)
     with contextlib.suppress(OSError):
         _fsync(library.parent)
+
+
+# ---------------------------------------------------------------- in-process caches
+#: ``functools`` caches of loaded libraries and built functions, by the rooms that own them
+#: (compiled laws, the MPC's native step); :func:`clear_caches` forgets them all.
+_IN_PROCESS: list = []
+
+
+def remember(cached):
+    """Register an ``functools.lru_cache``-wrapped function with :func:`clear_caches`
+    (usable as a decorator above ``@functools.lru_cache``); returns it unchanged."""
+    _IN_PROCESS.append(cached)
+    return cached
+
+
+def clear_caches() -> None:
+    """Forget the CasADi functions and the libraries loaded in this process; the built
+    libraries on disk stay and are reused by the next build of the same source."""
+    for cached in _IN_PROCESS:
+        cached.cache_clear()

@@ -12,7 +12,7 @@ t_k+N, passed in with the reference (so that with loose bounds the MPC *is* the 
 first order, by Bellman's principle). No sympy expression gives u_0, so the law is this
 description: the symbol groups the rest of flatctl reads (states, reference, memory,
 outputs, diagnostics), the weights, the horizon and the bounds.
-:class:`flatctl.compile.MPCTracker` builds the solver.
+:class:`flatctl.trackers.MPCTracker` builds the solver.
 
 Layouts (all row-major, one vector each):
 
@@ -34,54 +34,15 @@ from dataclasses import dataclass, field
 import numpy as np
 import sympy as sp
 
-from ..errors import ModelError
-from ..symbolic import System
-from ._lqr import tracking_outputs
+from ...errors import ModelError
+from ...symbolic import System
+from .._common import check_weights
+from ..lqr import tracking_outputs
 
 __all__ = ["COUNTERS", "PredictiveLaw", "predictive_law"]
 
 #: The counters at the end of an MPC's memory.
 COUNTERS = ("status", "fails", "clips")
-
-
-def _weight(value, n: int, what: str) -> np.ndarray:
-    """A symmetric positive (semi)definite n x n weight from a matrix or a diagonal."""
-    if isinstance(value, (str, bytes, bool)):
-        raise ModelError(f"{what} must be numbers (a matrix or its diagonal); got "
-                         f"{value!r:.80}. Fix: e.g. {what}=[{', '.join(['1'] * n)}].")
-    try:
-        arr = np.array(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ModelError(f"{what} must be numbers (a matrix or its diagonal); got "
-                         f"{value!r:.80}.") from None
-    if arr.ndim == 0:
-        arr = np.full(n, float(arr))
-    if arr.ndim == 1:
-        arr = np.diag(arr) if arr.size == n else arr
-    example = f"{what}=[{', '.join(['1'] * n)}]"
-    if arr.shape != (n, n):
-        raise ModelError(f"{what} must be {n} x {n} (or {n} diagonal entries); got shape "
-                         f"{arr.shape}. Fix: e.g. {example}.")
-    if not np.all(np.isfinite(arr)):
-        raise ModelError(f"{what} must be finite; got {arr.tolist()}. Fix: e.g. {example}.")
-    if not np.allclose(arr, arr.T):
-        raise ModelError(f"{what} must be symmetric; got {arr.tolist()}. Fix: e.g. "
-                         f"{example}, or (M + M') / 2.")
-    return arr
-
-
-def check_weights(sys: System, Q, R) -> tuple[np.ndarray, np.ndarray]:
-    """Q (nx x nx, >= 0) and R (nu x nu, > 0) of ``sys``, checked."""
-    Qm, Rm = _weight(Q, sys.nstates, "Q"), _weight(R, sys.ninputs, "R")
-    if np.linalg.eigvalsh(Qm).min() < -1e-12:
-        raise ModelError(f"Q must be positive semidefinite; its eigenvalues are "
-                         f"{np.linalg.eigvalsh(Qm).round(6).tolist()}. Fix: weights >= 0, "
-                         f"e.g. Q=[{', '.join(['1'] * sys.nstates)}].")
-    if np.linalg.eigvalsh(Rm).min() <= 0:
-        raise ModelError(f"R must be positive definite (the Riccati recursion divides by "
-                         f"R + B'PB); its eigenvalues are {np.linalg.eigvalsh(Rm).tolist()}. "
-                         f"Fix: weights > 0, e.g. R=[{', '.join(['1'] * sys.ninputs)}].")
-    return Qm, Rm
 
 
 def _bounds(sys: System, bounds) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
