@@ -25,7 +25,7 @@ import numpy as np
 from course_loop import PoseController, simulate_car_dyn  # next to this script
 
 import flatctl.symbolic as models
-from flatctl._c import find_compiler
+from flatctl.codegen import find_compiler
 from flatctl.compile import PoseController as CompiledPose
 from flatctl.sim import monte_carlo, simulate
 

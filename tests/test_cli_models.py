@@ -13,7 +13,7 @@ import pytest
 import sympy as sp
 
 from flatctl.cli import LAWS, main
-from flatctl._c import find_compiler
+from flatctl.codegen import find_compiler
 
 from _support import EXAMPLES, rk4_step
 

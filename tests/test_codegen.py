@@ -20,7 +20,7 @@ from flatctl.cli import build_controller, codegen_report
 from flatctl.codegen import generate_c, verify_c
 from flatctl.codegen import STRICT_C_FLAGS
 from flatctl.compile import FlatTracker, PoseController, compile_law
-from flatctl._c import find_compiler
+from flatctl.codegen import find_compiler
 from flatctl.errors import CodegenError, FlatctlError, ModelError, OutputExistsError
 from flatctl.laws import FeedbackLaw
 from flatctl.symbolic import wrap_angle

@@ -29,7 +29,7 @@ import pytest
 
 from flatctl.codegen import KIT_FILES, STRICT_C_FLAGS, build_c, generate_c, verify_c
 from flatctl.compile import FlatTracker, PoseController
-from flatctl._c import find_compiler
+from flatctl.codegen import find_compiler
 from flatctl.errors import OutputExistsError
 
 CC = find_compiler()

@@ -13,7 +13,7 @@ import pytest
 import sympy as sp
 
 import flatctl as fc
-from flatctl._c import find_compiler
+from flatctl.codegen import find_compiler
 from flatctl.flat import check_gains
 from flatctl.symbolic import html_table, short
 

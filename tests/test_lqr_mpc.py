@@ -18,7 +18,7 @@ import pytest
 
 import flatctl as fc
 from flatctl.codegen import generate_c, verify_c
-from flatctl._c import find_compiler
+from flatctl.codegen import find_compiler
 from flatctl.trackers import lqr_tracker, mpc_tracker, tv_lqr_gains
 from flatctl.trackers.lqr import riccati_gains
 from flatctl.trackers.mpc import EXIT_MU, MU_TOL, RES_TOL

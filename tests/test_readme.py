@@ -38,7 +38,7 @@ from dataclasses import dataclass, field
 import pytest
 
 from flatctl.cli import main
-from flatctl._c import find_compiler
+from flatctl.codegen import find_compiler
 from flatctl.symbolic import loads_model
 
 from _support import EXAMPLES, ROOT

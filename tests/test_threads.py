@@ -28,7 +28,7 @@ from flatctl.compile import (
     PoseController,
     StatefulCompiledLaw,
 )
-from flatctl._c import find_compiler
+from flatctl.codegen import find_compiler
 from flatctl.errors import CallError
 from flatctl.laws import FeedbackLaw
 

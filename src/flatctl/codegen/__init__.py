@@ -16,7 +16,7 @@ May import: :mod:`flatctl.errors`, :mod:`flatctl.symbolic`, :mod:`flatctl.verify
 :mod:`flatctl.trackers`.
 """
 
-from .._c import MAX_NAME, PRECISIONS, STRICT_C_FLAGS, check_identifier
+from .._c import MAX_NAME, PRECISIONS, STRICT_C_FLAGS, check_identifier, find_compiler
 from ._harness import BuiltC, build_c
 from ._kit import KIT_FILES, c_conflicts
 from ._limits import LIMIT_TOL, numerical_limits, shift_pairs
@@ -43,6 +43,7 @@ __all__ = [
     "build_c",
     "c_conflicts",
     "check_identifier",
+    "find_compiler",
     "generate_c",
     "json_safe",
     "numerical_limits",
