@@ -174,24 +174,31 @@ def test_ctrl_c_is_one_line_and_exit_130(capsys, monkeypatch):
 
 @pytest.mark.skipif(sys.platform == "win32", reason="SIGINT to a child needs POSIX signals")
 def test_ctrl_c_during_a_monte_carlo_prints_the_runs_finished():
+    # the run says when its first runs are done (its progress on stderr); the signal goes
+    # then, however long the import and the build took: no clock, no sleep
     proc = subprocess.Popen([sys.executable, "-m", "flatctl", "simulate", "pose",
-                             "--monte-carlo", "1000000", "--seed", "1", "--json"],
+                             "--monte-carlo", "1000000", "--seed", "1", "--json",
+                             "--progress"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        # wait for the first runs (the import and the build take a few seconds)
-        import time
-        time.sleep(10)
+        seen = ""
+        while "monte carlo" not in seen:
+            char = proc.stderr.read(1)
+            assert char, f"the run ended before any progress: {seen!r}"
+            seen += char
         proc.send_signal(signal.SIGINT)
-        out, err = proc.communicate(timeout=120)
+        out, rest = proc.communicate(timeout=600)     # a hang guard only
     finally:
         proc.kill()
+    err = seen + rest
     assert proc.returncode == 130, err
     data = json.loads(out)
     assert data["interrupted"] is True and data["requested"] == 1_000_000
     assert 0 < data["runs"] < 1_000_000 and data["converged_fraction"] == 1.0
-    lines = err.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("flatctl simulate: interrupted (Ctrl-C) "
-                                                   f"after {data['runs']} of 1000000")
+    last = err.strip().splitlines()[-1]
+    assert last.startswith("flatctl simulate: interrupted (Ctrl-C) "
+                           f"after {data['runs']} of 1000000")
+    assert "Traceback" not in err
 
 
 def test_a_monte_carlo_that_would_not_fit_is_refused_with_the_number(capsys):

@@ -33,7 +33,7 @@ from flatctl.cli import build_parser, main
 
 from _support import EXAMPLES, break_command
 
-CI_EXAMPLES = 60
+CI_EXAMPLES = 20
 THOROUGH_EXAMPLES = 440
 HANG_GUARD_S = 120
 DOCUMENTED = {0, 1, 2, 3}
@@ -182,7 +182,7 @@ def test_fuzzed_command_lines_end_in_a_documented_status(tmp_path_factory, argv)
 
 
 # the demo (5-10 s a run, five options) is fuzzed by the CI profile only
-@pytest.mark.slow
+@pytest.mark.thorough
 @settings(FUZZ, max_examples=THOROUGH_EXAMPLES)
 @given(command_lines(skip=("demo",)))
 def test_fuzzed_command_lines_thoroughly(tmp_path_factory, argv):

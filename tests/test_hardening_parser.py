@@ -8,7 +8,7 @@ Three layers:
   (and the message names the input that hung);
 - hypothesis fuzzing of the expression parser and of model files: a CI profile of
   ``CI_EXAMPLES`` examples per test that runs by default, and a thorough profile of
-  ``THOROUGH_EXAMPLES`` marked ``slow``; every example must end within ``DEADLINE_MS``
+  ``THOROUGH_EXAMPLES`` marked ``thorough`` (its own CI step, fresh seeds); every example must end within ``DEADLINE_MS``
   in an expression or a ModelError -- any other exception fails the test;
 - the 20 000-state model file that took > 10 s when loading was quadratic, loaded under a
   generous hang guard (the measurement is ``benchmarks/bench_modelfile.py``).
@@ -266,7 +266,7 @@ def test_fuzzed_expressions_end_in_an_expression_or_a_model_error(text):
     check_expression(text)
 
 
-@pytest.mark.slow
+@pytest.mark.thorough
 @THOROUGH_SETTINGS
 @given(EXPRESSIONS)
 def test_fuzzed_expressions_thoroughly(text):
@@ -364,7 +364,7 @@ def test_fuzzed_model_files_end_in_a_model_or_a_model_error(text):
     check_model(text)
 
 
-@pytest.mark.slow
+@pytest.mark.thorough
 @THOROUGH_SETTINGS
 @given(model_texts())
 def test_fuzzed_model_files_thoroughly(text):

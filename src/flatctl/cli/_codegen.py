@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from ..errors import ModelError
-from ._common import UsageError, emit, load_system_arg, parse_floats
+from ._common import OFF, UsageError, emit, load_system_arg, parse_floats, parse_limit
 from ._edges import HelpFormatter, check_output_dir, refuse_inapplicable
 from ._laws import LAW_OPTIONS, LawContext, add_law_options, c_name, choose_law
 from ._laws import pole_sets
@@ -55,7 +55,6 @@ _POSE_KEYS = ("k1", "k2", "k3", "v_max", "omega_max", "rho_eps", "saturation", "
 _TRACKER_KEYS = ("kp", "kd", "poles", "v_min", "a_max", "omega_max", "v_max", "direction",
                  "backend")
 #: The value of a limit option that turns the limit off (None means "the default").
-OFF = "off"
 
 
 def build_controller(kind: str, **options):
@@ -148,20 +147,12 @@ def _numbers(text: str | None, what: str):
     return vals[0] if len(vals) == 1 else tuple(vals)
 
 
-def _limit(text: str | None, what: str):
-    """A limit option: a number, ``off`` (the limit turned off) or None (the default)."""
-    if text is None:
-        return None
-    if text.strip().lower() in ("off", "none"):
-        return OFF
-    return parse_floats(text, what, 1)[0]
-
-
 def _course_options(args) -> dict:
     if args.target == "pose":
         return {"k1": args.k1, "k2": args.k2, "k3": args.k3,
-                "v_max": _limit(args.v_max, "--v-max"),
-                "omega_max": _limit(args.omega_max, "--omega-max"), "rho_eps": args.rho_eps,
+                "v_max": parse_limit(args.v_max, "--v-max"),
+                "omega_max": parse_limit(args.omega_max, "--omega-max"),
+                "rho_eps": args.rho_eps,
                 "saturation": args.saturation}
     if args.poles and (args.kp or args.kd):
         raise UsageError("give --kp/--kd or --poles, not both.")
@@ -170,9 +161,9 @@ def _course_options(args) -> dict:
                          "--poles \"-1,-2\" (';' between the x and y sets).")
     return {"kp": _numbers(args.kp, "--kp"), "kd": _numbers(args.kd, "--kd"),
             "poles": pole_sets(args.poles) if args.poles else None, "v_min": args.v_min,
-            "a_max": _limit(args.a_max, "--a-max"),
-            "omega_max": _limit(args.omega_max, "--omega-max"),
-            "v_max": _limit(args.v_max, "--v-max")}
+            "a_max": parse_limit(args.a_max, "--a-max"),
+            "omega_max": parse_limit(args.omega_max, "--omega-max"),
+            "v_max": parse_limit(args.v_max, "--v-max")}
 
 
 def _file_outcome(args, sys_, model) -> CodegenOutcome:

@@ -9,8 +9,12 @@ from pathlib import Path
 
 from ..errors import InputError
 
-__all__ = ["EXIT_BAD_INPUT", "EXIT_OK", "EXIT_REFUTED", "EXIT_UNKNOWN", "UsageError", "emit",
-           "json_default", "load_system_arg", "parse_floats", "parse_params"]
+__all__ = ["EXIT_BAD_INPUT", "EXIT_OK", "EXIT_REFUTED", "EXIT_UNKNOWN", "OFF", "UsageError",
+           "emit", "json_default", "load_system_arg", "parse_floats", "parse_limit",
+           "parse_params", "parse_range"]
+
+#: The word that turns a limit option off (``--v-max off``).
+OFF = "off"
 
 EXIT_OK, EXIT_REFUTED, EXIT_BAD_INPUT, EXIT_UNKNOWN = 0, 1, 2, 3
 
@@ -51,6 +55,35 @@ def parse_floats(text: str, what: str, count: int | None = None) -> list[float]:
     if count is not None and len(values) != count:
         raise UsageError(f"{what}: expected {count} numbers, got {len(values)} ({text!r}).")
     return values
+
+
+def parse_limit(text: str | None, what: str):
+    """A limit option (``--v-max``, ``--a-max`` ...): a number > 0, :data:`OFF` (``off`` or
+    ``none``: the limit turned off) or None (not given: the default)."""
+    if text is None:
+        return None
+    if text.strip().lower() in ("off", "none"):
+        return OFF
+    value = parse_floats(text, what, 1)[0]
+    if value <= 0:
+        raise UsageError(f"{what} must be > 0 or 'off'; got {text!r}. Fix: e.g. {what} 1.5, "
+                         f"or {what} off.")
+    return value
+
+
+def parse_range(item: str, what: str) -> tuple[str, tuple[float, float]]:
+    """``NAME=LO:HI`` (``--bound v=-0.5:0.5``, ``--box x=-1:1``) -> (name, (lo, hi)), lo < hi."""
+    name, sep, rng = item.partition("=")
+    lo, sep2, hi = rng.partition(":")
+    name = name.strip()
+    if not sep or not sep2 or not name:
+        raise UsageError(f"{what}: expected NAME=LO:HI items like x=-1:1; got {item!r}.")
+    lo_v = parse_floats(lo, f"{what} {name} low", 1)[0]
+    hi_v = parse_floats(hi, f"{what} {name} high", 1)[0]
+    if not lo_v < hi_v:
+        raise UsageError(f"{what} {item!r}: LO must be below HI. Fix: e.g. "
+                         f"{name}={min(lo_v, hi_v)}:{max(lo_v, hi_v) + (lo_v == hi_v)}.")
+    return name, (lo_v, hi_v)
 
 
 def parse_params(items) -> dict[str, Fraction]:

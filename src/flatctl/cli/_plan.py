@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ._common import EXIT_OK, UsageError, emit, load_system_arg, parse_floats
+from ._common import EXIT_OK, UsageError, emit, load_system_arg, parse_floats, parse_range
 from ._edges import HelpFormatter, check_output_file, warn
 from ._params import require_params, resolve_params
 
@@ -76,13 +76,7 @@ def _boundary(text: str, what: str):
 
 
 def _bound(text: str) -> tuple[str, tuple[float, float]]:
-    name, sep, rng = text.partition("=")
-    lo, sep2, hi = rng.partition(":")
-    if not sep or not sep2 or not name.strip():
-        raise UsageError(f"--bound: expected NAME=LO:HI like v=-0.5:0.5; got {text!r}.")
-    lo_v = parse_floats(lo, f"--bound {name} low", 1)[0]
-    hi_v = parse_floats(hi, f"--bound {name} high", 1)[0]
-    return name.strip(), (lo_v, hi_v)
+    return parse_range(text, "--bound")
 
 
 def _as_mapping(sys_, value) -> dict[str, float]:

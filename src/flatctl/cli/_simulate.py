@@ -16,7 +16,7 @@ import warnings
 from pathlib import Path
 from typing import Any
 
-from ._common import EXIT_OK, UsageError, emit, load_system_arg, parse_floats
+from ._common import EXIT_OK, UsageError, emit, load_system_arg, parse_floats, parse_limit
 from ._edges import (
     EXIT_INTERRUPTED,
     HelpFormatter,
@@ -40,7 +40,7 @@ TRACK_GAIN = 2.0
 #: Options whose applicability depends on the target (the others apply to every target).
 _OPTIONAL = ("x0", "goal", "monte_carlo", "box", "k1", "k2", "k3", "v_max", "omega_max",
              "kp", "kd", "poles", "law", "param", "reference", "limit", "v_min", "seed",
-             "force")
+             "force", "progress")
 _COMMON = {"tf", "dt", "noise", "plot", "json", "seed", "force"}
 #: The default sample time; the LQR and MPC trackers are designed at a coarser step (their
 #: gains and predictions use it), the course's 0.1 s.
@@ -49,9 +49,9 @@ TRACKER_FAMILY_DT = 0.1
 
 _ALLOWED = {
     "pose": _COMMON | {"x0", "goal", "monte_carlo", "box", "k1", "k2", "k3", "v_max",
-                       "omega_max"},
+                       "omega_max", "progress"},
     "track": _COMMON | {"kp", "kd", "poles", "v_max", "omega_max"},
-    "lyapunov": _COMMON | {"law", "param", "x0", "monte_carlo", "box"},
+    "lyapunov": _COMMON | {"law", "param", "x0", "monte_carlo", "box", "progress"},
     "tracker": _COMMON | {"law", "param", "reference"},
 }
 _REASONS = {
@@ -59,22 +59,11 @@ _REASONS = {
     "goal": "only the pose controller takes a goal (a regulator goes to its equilibrium)",
     "monte_carlo": "a tracker follows one reference from its start",
     "box": "--box is the Monte Carlo box",
+    "progress": "--progress is the Monte Carlo's progress",
     "reference": "only a tracker follows a reference",
     "law": "--law chooses the controller of a model file",
     "param": "the built-in models have no parameters",
 }
-
-
-def _limit(text: str | None, what: str):
-    """A limit: a number > 0, ``off`` (turned off) or None (the default)."""
-    if text is None:
-        return None
-    if text.strip().lower() in ("off", "none"):
-        return "off"
-    value = parse_floats(text, what, 1)[0]
-    if value <= 0:
-        raise UsageError(f"{what} must be > 0 or 'off'; got {text!r}.")
-    return value
 
 
 def _kind(args) -> tuple[str, object, object]:
@@ -148,7 +137,8 @@ def _monte_carlo(args, sys_, controller, x0s_of, tf: float, params=None):
     try:
         mc = monte_carlo(sys_, controller, x0s, tf=tf, dt=args.dt, seed=args.seed,
                          noise_std=args.noise, params=params,
-                         progress=None if not args.json else False)
+                         progress=True if args.progress else (None if not args.json
+                                                              else False))
     except MonteCarloInterrupted as stop:
         partial = stop.partial
         if partial is None:
@@ -212,7 +202,7 @@ def _simulate_pose(args):
                              getattr(args, k) for k in ("k1", "k2", "k3")}
     limits: dict[str, Any] = {}
     for k in ("v_max", "omega_max"):
-        value = _limit(getattr(args, k), f"--{k.replace('_', '-')}")
+        value = parse_limit(getattr(args, k), f"--{k.replace('_', '-')}")
         if value == "off":
             raise UsageError(f"--{k.replace('_', '-')} off: the pose law saturates by "
                              "construction. Fix: give a number.")
@@ -264,7 +254,7 @@ def _simulate_track(args):
         raise UsageError("give the gains as --poles or as --kp/--kd, not both.")
     limits: dict[str, Any] = {}
     for k in ("v_max", "omega_max"):
-        value = _limit(getattr(args, k), f"--{k.replace('_', '-')}")
+        value = parse_limit(getattr(args, k), f"--{k.replace('_', '-')}")
         if value is not None:
             limits[k] = None if value == "off" else value
     if args.poles is not None:
@@ -433,6 +423,9 @@ def register(sub) -> None:
     p.add_argument("--noise", type=float, default=None,
                    help="standard deviation of the Gaussian noise added to every input "
                    "(default 0: none)")
+    p.add_argument("--progress", action="store_true",
+                   help="with --monte-carlo: show the progress on stderr also with --json "
+                   "(default: only without --json, for runs longer than a second)")
     p.add_argument("--seed", type=int, default=None,
                    help="seed of the noise and the Monte Carlo starts (default: fresh)")
     p.add_argument("--monte-carlo", type=int, default=None, metavar="N",

@@ -21,7 +21,7 @@ from ._common import (
     UsageError,
     emit,
     load_system_arg,
-    parse_floats,
+    parse_range,
 )
 from ._edges import HelpFormatter
 from ._params import fixed_model, resolve_params
@@ -51,13 +51,8 @@ def _parse_region(args, model):
     if args.box is not None:
         bounds = {}
         for item in args.box.split(","):
-            name, sep, rng = item.partition("=")
-            lo, sep2, hi = rng.partition(":")
-            if not sep or not sep2 or not name.strip():
-                raise UsageError(f"--box: expected NAME=LO:HI items like x=-1:1; got {item!r}.")
-            lo_v = parse_floats(lo, f"--box {name} low", 1)[0]
-            hi_v = parse_floats(hi, f"--box {name} high", 1)[0]
-            bounds[name.strip()] = (Fraction(str(lo_v)), Fraction(str(hi_v)))
+            name, (lo_v, hi_v) = parse_range(item, "--box")
+            bounds[name] = (Fraction(str(lo_v)), Fraction(str(hi_v)))
         return Region.box(bounds)
     return Region.parse(getattr(model, "region", None))
 
