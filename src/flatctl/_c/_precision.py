@@ -68,9 +68,10 @@ class Precision:
 
     def static_assertion(self, name: str) -> str:
         """A C99 static assertion that the C type is this IEEE-754 format."""
-        limits = ("DBL_MANT_DIG == 53 && DBL_MAX_EXP == 1024" if self.name == "double"
-                  else "FLT_MANT_DIG == 24 && FLT_MAX_EXP == 128")
-        size = 8 if self.name == "double" else 4
+        macro = "DBL" if self.name == "double" else "FLT"
+        limits = (f"{macro}_MANT_DIG == {self.mantissa_digits} && "
+                  f"{macro}_MAX_EXP == {self.max_exponent}")
+        size = np.dtype(self.numpy).itemsize
         why = ("double must be IEEE-754 binary64: on targets where it is 32-bit (AVR) or "
                "another format, regenerate with precision=\"float\""
                if self.name == "double" else "float must be IEEE-754 binary32")

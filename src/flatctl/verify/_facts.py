@@ -67,11 +67,6 @@ class Sign(str, Enum):
         """Never zero."""
         return self in (Sign.POSITIVE, Sign.NEGATIVE)
 
-    def flip(self) -> Sign:
-        return {Sign.POSITIVE: Sign.NEGATIVE, Sign.NEGATIVE: Sign.POSITIVE,
-                Sign.NONNEGATIVE: Sign.NONPOSITIVE, Sign.NONPOSITIVE: Sign.NONNEGATIVE,
-                Sign.ZERO: Sign.ZERO}[self]
-
     def implies(self, claim: Sign) -> bool:
         """This sign is at least as strong as ``claim``."""
         if self == claim:

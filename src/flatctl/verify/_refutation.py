@@ -23,7 +23,7 @@ import sympy as sp
 from ..symbolic import NUMPY_MODULES, as_sympy
 from ._facts import Domain
 
-__all__ = ["GLOBAL_RADIUS", "Counterexample", "exact_sign", "point_counterexample",
+__all__ = ["GLOBAL_RADIUS", "Counterexample", "exact_sign",
            "search_positive"]
 
 #: Largest distance from the equilibrium searched when no region bounds the states.
@@ -207,19 +207,3 @@ def _make(raw, states, parameters, point, c, quantity) -> Counterexample:
                           {p.name: float(point[p]) for p in parameters}, quantity,
                           sign * float(value), sp.sstr(sign * value),
                           tuple((s, point[s]) for s in (*states, *parameters)), dist)
-
-
-def point_counterexample(V: sp.Expr, point: Mapping[sp.Symbol, sp.Expr], states, parameters,
-                         center: Mapping) -> Counterexample | None:
-    """V = 0 (exactly) at a point that is not the equilibrium: refutes V > 0."""
-    full = dict(point)
-    for p in parameters:
-        full.setdefault(p, sp.Integer(1))
-    if sp.simplify(V.xreplace(full)) != 0:
-        return None
-    dist = math.sqrt(sum(float(sp.N((full[s] - center[s]) ** 2)) for s in states))
-    if dist == 0:
-        return None
-    return Counterexample({s.name: float(sp.N(full[s])) for s in states},
-                          {p.name: float(full[p]) for p in parameters}, "V", 0.0, "0",
-                          tuple((s, full[s]) for s in (*states, *parameters)), dist, V=0.0)
