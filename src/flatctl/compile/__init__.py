@@ -25,7 +25,8 @@ from ._bridge import (
     to_casadi,
     unsupported,
 )
-from ._compiled import BACKENDS, CompiledLaw, StatefulCompiledLaw, compile_law
+from ._compiled import BACKENDS
+from ._compiled_law import CompiledLaw, compile_law
 from ._controllers import (
     CONTROLLER_KINDS,
     FlatTracker,
@@ -45,6 +46,7 @@ from ._protocols import (
     busy_error,
 )
 from ._range import commanded_memory, range_operands
+from ._stateful_law import StatefulCompiledLaw
 
 __all__ = [
     "BACKENDS",

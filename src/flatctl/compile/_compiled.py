@@ -1,10 +1,15 @@
-"""Compiled feedback laws: fast single calls and batches of a :class:`~flatctl.laws.FeedbackLaw`.
+"""What both kinds of compiled feedback law share: the base class :class:`_Compiled`.
 
-Two classes, one per kind of law:
+Owns the parameter check (a finite real value for every parameter of the law, > 0 where
+declared positive), the backend choice (:data:`BACKENDS`), the parameters baked into
+``.function``, the single-call input path with its buffers, and the messages that name a
+bad entry. The two kinds of law built on it:
 
-- :class:`CompiledLaw` -- a static law u = pi(x, r): ``c(x, r)``, ``c.batch(X, R)``;
-- :class:`StatefulCompiledLaw` -- dynamic feedback (``law.memory`` non-empty):
-  ``c.step(x, r, dt)`` returns u and advances the carried memory; ``c.reset(m0)``.
+- :class:`~flatctl.compile.CompiledLaw` -- a static law u = pi(x, r): ``c(x, r)``,
+  ``c.batch(X, R)`` (:mod:`._compiled_law`, with :func:`~flatctl.compile.compile_law`);
+- :class:`~flatctl.compile.StatefulCompiledLaw` -- dynamic feedback (``law.memory``
+  non-empty): ``c.step(x, r, dt)`` returns u and advances the carried memory;
+  ``c.reset(m0)`` (:mod:`._stateful_law`).
 
 Both satisfy the protocols of :mod:`flatctl.compile` (:class:`Controller`,
 :class:`StatefulController`): ``.law``, ``.params`` (read-only ``{name: float}`` of the
@@ -40,19 +45,16 @@ naming the entry (``"state[2] (theta) is nan"``); a wrong shape names the shape 
 and received; calling a static law's ``step`` (or a stateful law directly) is a
 :class:`~flatctl.errors.CallError` (a ``TypeError``).
 
-Threads: a static law is safe to share -- each thread that calls it gets its own buffers
-(a ``threading.local`` set, made on its first call), and a batch allocates its output
-and shares nothing, so results are bit for bit those of serial calls. A stateful law's
-memory is one trajectory, so ``step`` and ``reset`` refuse to run while another thread is
-inside them (a :class:`~flatctl.errors.CallError` naming the fix, ``controller.copy()``
-for each thread) instead of mixing two trajectories.
+Threads: each thread that calls a static law gets its own buffers (a ``threading.local``
+set, made on its first call); a stateful law's memory is one trajectory, guarded by the
+lock every object gets here (:mod:`._stateful_law`); :meth:`_Compiled.copy` gives each
+thread its own controller.
 """
 
 from __future__ import annotations
 
 import copy as _copy
 import math
-import numbers
 import threading
 import warnings
 from collections.abc import Mapping
@@ -62,25 +64,14 @@ from typing import cast
 import casadi as ca
 import numpy as np
 
-from ..errors import CallError, CodegenError, FlatctlError, InputError, ModelError
-from ..laws import FeedbackLaw
+from ..errors import CallError, CodegenError, InputError, ModelError
 from .. import _c as cbuild
 from ._buffers import Buffers as _Buffers
 from ._buffers import real_array as _real_array
-from ._protocols import LawEntry, busy_error
-from ._range import commanded_memory
-from ._lowering import (
-    baked_function,
-    default_threads,
-    flagged_function,
-    native,
-    native_batch,
-    vm_batch,
-)
+from ._protocols import LawEntry
+from ._lowering import baked_function, default_threads, flagged_function, native
 
-__all__ = ["BACKENDS", "CompiledLaw", "StatefulCompiledLaw", "compile_law"]
-
-_INF = math.inf
+__all__ = ["BACKENDS"]
 
 #: Accepted ``backend`` values.
 BACKENDS = ("auto", "c", "vm")
@@ -252,6 +243,7 @@ class _Compiled:
         Examples
         --------
         >>> import numpy as np, sympy as sp
+        >>> from flatctl.compile import StatefulCompiledLaw
         >>> from flatctl.laws import FeedbackLaw
         >>> x, s, dt = sp.symbols("x s dt", real=True)
         >>> law = FeedbackLaw("count", (x,), (), (), ("u",), (s,), memory=(s,),
@@ -341,285 +333,3 @@ class _Compiled:
                          "an intermediate it clips, compares or divides by is not finite "
                          "(the range rule of flatctl.compile._range); the inputs are out of "
                          "the law's numeric range.")
-
-
-class CompiledLaw(_Compiled):
-    """A static :class:`~flatctl.laws.FeedbackLaw` compiled with its parameters baked in.
-
-    Parameters
-    ----------
-    law : FeedbackLaw
-        The symbolic law (no memory; see :class:`StatefulCompiledLaw` otherwise).
-    params : mapping
-        A finite value for every parameter (``> 0`` for parameters declared positive).
-    reference : array_like, optional
-        Default reference r, used when a call passes none (a law without reference
-        needs none).
-    backend : {'auto', 'c', 'vm'}
-        What single calls and batches run: the law's C in a cached shared library
-        (``'c'``; ``'auto'`` takes it when a compiler exists and the build succeeds, else
-        warns and falls back) or CasADi's virtual machine (``'vm'``).
-    labels : tuple of str
-        Names of the state and reference vectors in messages.
-    threads : int, optional
-        Threads for large C batches (default: the usable cores, at most 4).
-
-    Notes
-    -----
-    Safe to share between threads: a call uses buffers of the calling thread (made on
-    its first call), a batch allocates its output; results are bit for bit those of
-    serial calls.
-
-    Examples
-    --------
-    >>> import numpy as np, sympy as sp
-    >>> from flatctl.laws import FeedbackLaw
-    >>> x, r, k = sp.symbols("x r k", real=True)
-    >>> law = FeedbackLaw("p", (x,), (r,), (k,), ("u",), (-k * (x - r),))
-    >>> c = CompiledLaw(law, {"k": 2.0})
-    >>> c(np.array([1.5]), np.array([0.5]))
-    array([-2.])
-    """
-
-    def __init__(self, law, params: Mapping[str, float], **options):
-        if law.memory:
-            raise CallError(f"{law.name!r} carries memory {list(law.memory_names)}: compile it "
-                            "with StatefulCompiledLaw (or compile_law, which chooses).")
-        super().__init__(law, params, **options)
-
-    def __call__(self, x, r=None) -> np.ndarray:
-        """The control u for state ``x`` and reference ``r`` (default: the stored one).
-
-        Raises
-        ------
-        InputError
-            Wrong shape, or a non-finite entry (named).
-        CallError
-            No reference given and none stored.
-        """
-        try:
-            b = self._tls.b
-        except AttributeError:          # the first call from this thread
-            b = self._thread_buffers()
-        (b.run_given if self._load(b, x, r) else b.run_default)()
-        if b.flag_view[0] != 0.0:
-            self._raise_nonfinite(r is None, b)
-        return b.u.copy()
-
-    def batch(self, states, refs=None) -> np.ndarray:
-        """u for each row: ``states`` (N, nx), ``refs`` (N, nr), (nr,) or None -> (N, nu).
-
-        Raises
-        ------
-        InputError
-            Wrong shapes, or a non-finite entry (named by row and column).
-        """
-        X = self._matrix(states, 0)
-        R, stride = self._batch_reference(refs, X.shape[0])
-        U = np.empty((X.shape[0], self._nu))
-        if X.shape[0] == 0:
-            return U
-        if self._batch_entry is not None:
-            bad = native_batch(self._batch_entry, self._pvec, X, R, stride, U, self._threads)
-            if bad >= 0:
-                self._raise_batch(X, R, stride, U, int(bad))
-            return U
-        self._check_rows(X, R, stride)
-        U[...], ok = vm_batch(self._law, self._pvec, X, R)
-        if not np.all(ok):
-            self._raise_batch(X, R, stride, U, int(np.argmin(ok)))
-        return U
-
-    def _batch_reference(self, refs, n):
-        if refs is None:
-            if self._default is None:
-                raise CallError(f"{self._law.name!r} has no default {self._labels[1]}; pass "
-                                f"{self._labels[1]}s of shape ({n}, {self._nr}).")
-            return np.ascontiguousarray(self._default).reshape(1, -1), 0
-        R = _real_array(refs, f"{self._labels[1]}s")
-        if R.shape == self._rshape:
-            return np.ascontiguousarray(R).reshape(1, -1), 0
-        if R.shape != (n, self._nr):
-            raise self._shape_error(1, R.shape, single=False, n=n)
-        return np.ascontiguousarray(R), self._nr
-
-    def _check_rows(self, X, R, stride, first=0):
-        """Raise for the first non-finite entry of rows ``first:`` of X (and R)."""
-        for which, A in ((0, X[first:]), (1, R[first:] if stride else R)):
-            bad = np.argwhere(~np.isfinite(A))
-            if bad.size:
-                row, col = int(bad[0][0]), int(bad[0][1])
-                label, names = self._labels[which] + "s", self._names(which)
-                broadcast = which == 1 and not stride
-                where = f"[{col}]" if broadcast else f"[{row + first}, {col}]"
-                raise InputError(f"{label}{where} ({names[col]}) is {A[row, col]}; every "
-                                 "entry must be finite.")
-
-    def _raise_batch(self, X, R, stride, U, row):
-        self._check_rows(X[:row + 1], R[:row + 1] if stride else R, stride, first=row)
-        raise InputError(f"{self._law.name!r} gives no command for the finite row {row}: "
-                         f"{X[row].tolist()}: its output {U[row].tolist()} or an intermediate "
-                         "it clips, compares or divides by is not finite (the range rule of "
-                         "flatctl.compile._range).")
-
-
-class StatefulCompiledLaw(_Compiled):
-    """A :class:`~flatctl.laws.FeedbackLaw` with memory (dynamic feedback), compiled.
-
-    ``step(x, r, dt)`` returns u and advances the memory to ``m_next``; the memory
-    starts from :meth:`reset` (default: :meth:`initial_memory` of the first reference).
-    Same parameters as :class:`CompiledLaw`.
-
-    Not shareable between threads while stepping: the memory is one trajectory. A
-    ``step`` or ``reset`` that starts while another thread is inside one raises
-    :class:`~flatctl.errors.CallError` (never a silently mixed memory); give each thread
-    its own controller (:meth:`copy`). Steps from several threads one after another are
-    one trajectory, as in one thread.
-
-    Examples
-    --------
-    >>> import numpy as np, sympy as sp
-    >>> from flatctl.laws import FeedbackLaw
-    >>> x, s, k, dt = sp.symbols("x s k dt", real=True)
-    >>> integral = FeedbackLaw("pi", (x,), (), (k,), ("u",), (-k * (x + s),),
-    ...                        memory=(s,), memory_next=(s + x * dt,), step=dt)
-    >>> c = StatefulCompiledLaw(integral, {"k": 1.0})
-    >>> c.step(np.array([1.0]), None, 0.5), c.memory
-    (array([-1.]), array([0.5]))
-    """
-
-    def __init__(self, law, params: Mapping[str, float], **options):
-        if not law.memory:
-            raise CallError(f"{law.name!r} carries no memory: compile it with CompiledLaw "
-                            "(or compile_law, which chooses).")
-        super().__init__(law, params, **options)
-        self._memory_set = False
-        self._commanded = commanded_memory(law)
-
-    def step(self, x, r, dt: float) -> np.ndarray:
-        """One sample: u, and the memory advanced to ``m_next``.
-
-        After an error no command is returned, and the memory the law commands itself
-        (the kinematic tracker's v: :func:`~flatctl.compile._range.commanded_memory`) is
-        set to 0 -- the stop that generated C commands (u = 0) in that case, so the next
-        good step starts from the speed actually commanded instead of jumping back to the
-        old one; other memory is left as it was.
-
-        Raises
-        ------
-        InputError
-            dt not a finite number > 0, a wrong shape or a non-finite entry (named).
-        """
-        if not self._acquire(False):
-            raise self._busy()
-        try:
-            if type(dt) is not float:
-                dt = _checked_dt(dt)
-            if not 0.0 < dt < _INF:
-                raise InputError(f"dt must be a finite number > 0 (the sample time in s); "
-                                 f"got {dt!r}.")
-            b = self._b
-            given = self._load(b, x, r)
-            phase = self._phase
-            if not self._memory_set:
-                self._mem[phase][...] = self.initial_memory(b.r if given else b.rdef)
-            b.dt_view[0] = dt
-            b.runs[given][phase]()
-            if b.flag_view[0] != 0.0:
-                self._raise_nonfinite(not given)
-            self._phase, self._memory_set = 1 - phase, True
-            return b.u.copy()
-        except FlatctlError:
-            self._stop()
-            raise
-        finally:
-            self._release()
-
-    def _busy(self) -> CallError:
-        return busy_error(self)
-
-    def _stop(self) -> None:
-        """The memory after a failed step: commanded entries 0 (see :meth:`step`)."""
-        if not self._commanded:
-            return
-        mem = self._mem[self._phase]
-        if not self._memory_set:
-            mem[...] = 0.0
-        for i, _ in self._commanded:
-            mem[i] = 0.0
-        self._memory_set = True
-
-    def initial_memory(self, r) -> np.ndarray:
-        """Memory used when :meth:`step` runs before any :meth:`reset` value: zeros."""
-        return np.zeros(len(self._law.memory))
-
-    def reset(self, m0=None) -> None:
-        """Forget the memory (``m0=None``: start again from :meth:`initial_memory`), or
-        set it to ``m0``."""
-        if not self._guard.acquire(False):
-            raise self._busy()
-        try:
-            self._reset(m0)
-        finally:
-            self._guard.release()
-
-    def _reset(self, m0) -> None:
-        if m0 is None:
-            self._memory_set = False
-            return
-        m0 = np.atleast_1d(_real_array(m0, "memory"))
-        names = list(self._law.memory_names)
-        if m0.shape != (len(names),) or not np.all(np.isfinite(m0)):
-            raise InputError(f"memory must be {len(names)} finite numbers {names}; got "
-                             f"{m0.tolist()}.")
-        self._mem[self._phase][...] = m0
-        self._memory_set = True
-
-    @property
-    def memory(self) -> np.ndarray | None:
-        """The carried memory, or None before the first step after a reset."""
-        return self._mem[self._phase].copy() if self._memory_set else None
-
-
-def _checked_dt(dt) -> float:
-    if isinstance(dt, numbers.Real) and not isinstance(dt, bool):
-        return float(dt)
-    raise InputError(f"dt must be a finite number > 0 (the sample time in s); got {dt!r}.")
-
-
-def compile_law(law, params: Mapping[str, float] | None = None, *, system=None, **options
-                ) -> CompiledLaw | StatefulCompiledLaw:
-    """Compile ``law`` with ``params`` baked in: a :class:`CompiledLaw`, or a
-    :class:`StatefulCompiledLaw` when the law carries memory.
-
-    ``law`` is a :class:`~flatctl.laws.FeedbackLaw` (e.g. ``load_model(f).feedback_law``),
-    or a mapping ``{input: expression}`` (``load_model(f).law``) together with
-    ``system=`` (the regulator then measures the system's states). ``params`` gives a
-    value for every parameter of the law (none needed when it has none).
-
-    Raises
-    ------
-    ModelError
-        ``law`` is neither, a mapping without ``system=``, or bad parameter values.
-
-    Examples
-    --------
-    >>> import numpy as np, sympy as sp
-    >>> from flatctl.laws import FeedbackLaw
-    >>> x, k = sp.symbols("x k", real=True)
-    >>> ctl = compile_law(FeedbackLaw("p", (x,), (), (k,), ("u",), (-k * x,)), {"k": 3.0})
-    >>> ctl(np.array([2.0]))
-    array([-6.])
-    """
-    if isinstance(law, Mapping) and not isinstance(law, FeedbackLaw):
-        if system is None:
-            raise ModelError("compile_law got a mapping {input: expression}; it needs the "
-                             "system whose states it measures. Fix: compile_law(law, params, "
-                             "system=sys), or pass model.feedback_law.")
-        law = FeedbackLaw.from_mapping(system, law)
-    if not isinstance(law, FeedbackLaw):
-        raise ModelError(f"compile_law needs a FeedbackLaw; got {type(law).__name__} "
-                         f"{law!r:.80}. Fix: build one (flatctl.laws) or take a model file's "
-                         "law: load_model(path).feedback_law.")
-    cls = StatefulCompiledLaw if law.memory else CompiledLaw
-    return cls(law, {} if params is None else params, **options)

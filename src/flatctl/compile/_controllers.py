@@ -31,7 +31,8 @@ import numpy as np
 from .. import laws
 from ..errors import CodegenError, ModelError
 from ..flat import gains_from_pole_sets, gains_from_poles
-from ._compiled import CompiledLaw, StatefulCompiledLaw
+from ._compiled_law import CompiledLaw
+from ._stateful_law import StatefulCompiledLaw
 
 __all__ = ["CONTROLLER_KINDS", "FlatTracker", "KinematicTracker", "PoseController",
            "controller_from_spec", "pose_law", "register_controller", "tracker_laws"]

@@ -14,23 +14,16 @@ May import: :mod:`flatctl.errors`, :mod:`flatctl.symbolic` (and python-control).
 """
 
 from ._flatness import FlatnessResult, FlatParametrization, extend, flatness
+from ._error_dynamics import error_dynamics
+from ._gain_check import COEF_RTOL, POLE_RTOL, POLE_SAFETY, GainCheck, check_gains
 from ._gains import (
-    COEF_RTOL,
-    MAX_ITEM_CHARS,
-    MAX_POLES,
-    POLE_RTOL,
-    POLE_SAFETY,
-    GainCheck,
     GainDesign,
-    check_gains,
     design_gains,
-    error_dynamics,
     gains_from_damping,
     gains_from_pole_sets,
     gains_from_poles,
-    parse_poles,
-    poles_from_damping,
 )
+from ._poles import MAX_ITEM_CHARS, MAX_POLES, parse_poles, poles_from_damping
 from ._parametrization import ROUND_TRIP_TOL, vanishing_factors, zero_set
 
 __all__ = [

@@ -1,4 +1,4 @@
-"""Desired poles -> gains of the tracking law (3.4); the error dynamics (3.5) as a StateSpace.
+"""Desired poles -> gains of the tracking law (3.4), checked on the error dynamics (3.5).
 
 With the law (3.4), ``w_i = w_{i,d} - sum_{j<r} k_{i,j} e_i^(j)``, each output channel i
 of the flat system (3.3) obeys the error dynamics (3.5),
@@ -6,179 +6,35 @@ of the flat system (3.3) obeys the error dynamics (3.5),
 ``s^r + k_{r-1} s^(r-1) + ... + k_0`` is set to ``prod(s - p)`` over the channel's desired
 poles p: ``k_j`` multiplies ``e^(j)`` (index 0 is the position gain); orders may differ.
 
-The check of a design (two numbers, both kept in :class:`GainDesign`)
----------------------------------------------------------------------
-Each channel is realized in companion form, state ``(e, e', ...)``; ``control.damp`` on its
-block gives python-control's closed-loop poles (computed per block: LAPACK's balancing of
-the stacked matrix degraded a clustered root from 8e-8 to 7e-6 in a measured case).
-
-1. *Characteristic polynomial*, always to ``COEF_RTOL = 1e-9``: ``numpy.poly`` of those
-   poles must give the desired coefficients, each to a relative 1e-9. This backward error
-   fails for a wrong, misplaced or sign-flipped gain, and it is met for repeated poles.
-2. *Poles*, to ``POLE_RTOL = 1e-9`` where that is possible: each pole, matched one-to-one
-   to a desired one, must lie within ``max(POLE_RTOL, POLE_SAFETY * rho)`` (relative), where
-   ``rho`` solves ``rho * prod_{k != i}(|p_i - p_k| + rho) = eta * sum_j |c_j| |p_i|^j``
-   with ``eta = max(measured coefficient error, eps)``: the first-order root movement the
-   measured backward error can cause. Well separated poles get ``rho ~ 1e-15``, i.e. the
-   plain 1e-9 check. An m-fold root gets ``rho ~ eta^(1/m)``: companion eigenvalues of a
-   repeated root are only that accurate (python-control 0.10: [-2, -2] exact,
-   [-1000, -1000] 1.1e-8, [-1]*3 9.0e-6, [-3]*4 1.8e-4, [-5]*5 1.2e-3), so a 1e-9 pole
-   check could not be met honestly there and check 1 carries the 1e-9. Over 5000 random
-   sets with clusters the observed error never exceeded 1.4 rho (hence ``POLE_SAFETY=10``).
+Owns the gains of one channel (:func:`gains_from_poles`), of several
+(:func:`gains_from_pole_sets`), of ``s^2 + 2 zeta omega_n s + omega_n^2``
+(:func:`gains_from_damping`: ``(omega_n^2, 2 zeta omega_n)``), and the checked design
+:func:`design_gains` -> :class:`GainDesign` (the gains, the error dynamics as a
+``control.StateSpace`` and python-control's closed-loop poles with both numbers of the
+check of :mod:`._gain_check`). The poles are checked by :mod:`._poles`; the StateSpace is
+built by :mod:`._error_dynamics`.
 """
 
 from __future__ import annotations
 
-import cmath
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, cast
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..errors import PoleError
 from ..symbolic import short
+from ._error_dynamics import _char_poly, error_dynamics
+from ._gain_check import COEF_RTOL, check_gains
+from ._poles import _channels, _checked_damping, _checked_poles, _checked_sets, _finite, _fmt
 
 if TYPE_CHECKING:  # python-control and SciPy load on first use (CLI start-up)
     import control
 
-__all__ = [
-    "COEF_RTOL", "MAX_ITEM_CHARS", "MAX_POLES", "POLE_RTOL", "POLE_SAFETY", "GainCheck",
-    "GainDesign", "check_gains", "design_gains", "error_dynamics",
-    "gains_from_damping", "gains_from_pole_sets", "gains_from_poles", "parse_poles",
-    "poles_from_damping",
-]
-
-#: Relative accuracy of the recovered characteristic polynomial coefficients.
-COEF_RTOL = 1e-9
-#: Relative accuracy of the closed-loop poles wherever perturbation theory allows it.
-POLE_RTOL = 1e-9
-#: Margin over the first-order root movement rho (observed error <= 1.4 rho).
-POLE_SAFETY = 10.0
-#: A complex pole and its partner may differ from exact conjugates by this (relative).
-CONJ_RTOL = 1e-9
-#: Limits of the text parser (the CLI reads untrusted text).
-MAX_POLES = 64
-MAX_ITEM_CHARS = 64
-
-_EPS = float(np.finfo(float).eps)
-_TEXT = (str, bytes)
-
-
-def _fmt(p: complex) -> str:
-    p = complex(p)
-    return f"{p.real:g}" if p.imag == 0 else f"({p.real:g}{p.imag:+g}j)"
-
-
-def _as_number(value: object, where: str) -> complex:
-    bad = isinstance(value, (*_TEXT, bool, np.bool_))
-    try:
-        z = None if bad else complex(cast(Any, value))  # refused at run time if no number
-    except (TypeError, ValueError):
-        z = None
-    if z is None:
-        raise PoleError(f"{where}: expected a number, got {type(value).__name__} {value!r}. "
-                        "Fix: give int, float or complex values such as -2 or -1+1j "
-                        "(text goes through parse_poles).")
-    if not cmath.isfinite(z):
-        raise PoleError(f"{where}: got the non-finite value {value!r}. Fix: give finite "
-                        "numbers.")
-    if not math.isfinite(abs(z)):
-        raise PoleError(f"{where}: |{value!r}| overflows the range of a double. Fix: rescale "
-                        "time (e.g. s -> ms) so that the numbers are moderate.")
-    return z
-
-
-def _checked_order(order: object, where: str) -> int | None:
-    """None, or a channel order: an int >= 1 (a bool or a float is refused)."""
-    if order is None:
-        return None
-    if isinstance(order, (bool, np.bool_)) or not isinstance(order, (int, np.integer)) \
-            or order < 1:
-        raise PoleError(f"{where}: an order is an int >= 1; got {type(order).__name__} "
-                        f"{order!r}. Fix: give the number of poles of the channel, e.g. 2.")
-    return int(order)
-
-
-def _checked_flag(allow_unstable: object) -> bool:
-    if not isinstance(allow_unstable, (bool, np.bool_)):
-        raise PoleError(f"allow_unstable must be True or False; got "
-                        f"{type(allow_unstable).__name__} {allow_unstable!r}. Fix: pass a "
-                        "bool.")
-    return bool(allow_unstable)
-
-
-def _finite(values: tuple[float, ...], what: str, given: object) -> tuple[float, ...]:
-    """``values`` if all are finite; else the overflow as a PoleError."""
-    if not all(math.isfinite(v) for v in values):
-        raise PoleError(f"{what} from {given!r} overflow the range of a double: "
-                        f"{tuple(values)}. Fix: rescale time (e.g. s -> ms) so that the "
-                        "poles (and their product) stay moderate.")
-    return values
-
-
-def _unpaired(p: complex, poles: list[complex], where: str) -> PoleError:
-    c = _fmt(p.conjugate())
-    return PoleError(f"{where}: the complex pole {_fmt(p)} has no conjugate {c} in "
-                     f"{[_fmt(q) for q in poles]}; complex poles must come in conjugate "
-                     f"pairs for the gains to be real. Fix: add {c} or make the pole real.")
-
-
-def _pair_conjugates(poles: list[complex], where: str) -> list[complex]:
-    """Make conjugate pairs exact; refuse a complex pole without its partner."""
-    out = [complex(p.real, 0.0) if abs(p.imag) <= CONJ_RTOL * abs(p) else p for p in poles]
-    free = [i for i, p in enumerate(out) if p.imag < 0]
-    for i, p in enumerate(out):
-        if p.imag > 0:
-            j = next((j for j in free if abs(out[j] - p.conjugate()) <= CONJ_RTOL * abs(p)),
-                     None)
-            if j is None:
-                raise _unpaired(p, poles, where)
-            free.remove(j)
-            mean = p / 2 + out[j].conjugate() / 2  # halves first: no overflow near 1e308
-            out[i], out[j] = mean, mean.conjugate()
-    if free:
-        raise _unpaired(out[free[0]], poles, where)
-    return out
-
-
-def _checked_poles(poles: object, order: int | None, allow_unstable: bool,
-                   where: str = "poles") -> list[complex]:
-    if isinstance(poles, _TEXT) or not hasattr(poles, "__iter__"):
-        raise PoleError(f"{where}: expected a sequence of numbers, got {type(poles).__name__} "
-                        f"{poles!r}. Fix: give a list such as [-1, -2]; for text such as "
-                        "'-1+1j,-1-1j' use parse_poles(text).")
-    items = list(poles)
-    order, allow_unstable = _checked_order(order, where), _checked_flag(allow_unstable)
-    if not items:
-        raise PoleError(f"{where}: the pole list is empty; a channel of order r needs r >= 1 "
-                        "poles. Fix: give one pole per derivative of the error, e.g. [-1, -2].")
-    if order is not None and len(items) != order:
-        raise PoleError(f"{where}: order={order} needs {order} poles, got {len(items)}: "
-                        f"{items!r}. Fix: give exactly {order} poles.")
-    values = _pair_conjugates([_as_number(v, f"{where}[{i}]") for i, v in enumerate(items)],
-                              where)
-    unstable = [p for p in values if p.real >= 0]
-    if unstable and not allow_unstable:
-        p = unstable[0]
-        raise PoleError(f"{where}: the pole {_fmt(p)} has Re = {p.real:g} >= 0, so the error "
-                        "dynamics (3.5) would not decay. Fix: choose Re < 0 (e.g. "
-                        f"{_fmt(complex(-abs(p.real) or -1.0, p.imag))}) or pass "
-                        "allow_unstable=True.")
-    return values
-
-
-def _char_poly(poles: Sequence[complex]) -> np.ndarray:
-    """Real coefficients of prod(s - p), highest power first, built from real factors."""
-    coeffs = np.ones(1)
-    for p in poles:
-        re, im = np.float64(p.real), np.float64(p.imag)  # overflow gives inf, never raises
-        if p.imag > 0:
-            coeffs = np.convolve(coeffs, [1.0, -2.0 * re, re * re + im * im])
-        elif p.imag == 0:
-            coeffs = np.convolve(coeffs, [1.0, -p.real])
-    return coeffs
+__all__ = ["GainDesign", "design_gains", "gains_from_damping", "gains_from_pole_sets",
+           "gains_from_poles"]
 
 
 def _gains_of(poles: Sequence[complex], where: str = "poles") -> tuple[float, ...]:
@@ -228,20 +84,6 @@ def gains_from_poles(poles: Sequence[complex], *, order: int | None = None,
     return _gains_of(_checked_poles(poles, order, allow_unstable))
 
 
-def _checked_sets(pole_sets: object, orders: Sequence[int] | None,
-                  allow_unstable: bool) -> list[list[complex]]:
-    sets = [] if isinstance(pole_sets, _TEXT) else list(cast(Any, pole_sets))
-    if isinstance(orders, _TEXT) or (orders is not None and not hasattr(orders, "__len__")):
-        raise PoleError(f"orders must be a list of ints, one per channel; got "
-                        f"{type(orders).__name__} {orders!r}. Fix: e.g. orders=[2, 1].")
-    if not sets or (orders is not None and len(orders) != len(sets)):
-        raise PoleError(f"expected one pole set per output channel (and one order each if "
-                        f"given), got {pole_sets!r} (empty or not matching orders={orders!r})."
-                        " Fix: e.g. [[-1, -2], [-3]] with orders=[2, 1].")
-    return [_checked_poles(s, None if orders is None else orders[i], allow_unstable,
-                           f"channel {i} poles") for i, s in enumerate(sets)]
-
-
 def gains_from_pole_sets(pole_sets: Sequence[Sequence[complex]], *,
                          orders: Sequence[int] | None = None,
                          allow_unstable: bool = False) -> tuple[tuple[float, ...], ...]:
@@ -256,20 +98,6 @@ def gains_from_pole_sets(pole_sets: Sequence[Sequence[complex]], *,
     """
     return tuple(_gains_of(s, f"channel {i} poles")
                  for i, s in enumerate(_checked_sets(pole_sets, orders, allow_unstable)))
-
-
-def _checked_damping(zeta: object, omega_n: object, allow_unstable: bool) -> tuple[float, float]:
-    z, w = _as_number(zeta, "zeta"), _as_number(omega_n, "omega_n")
-    allow_unstable = _checked_flag(allow_unstable)
-    problem = ("must be real" if z.imag or w.imag else
-               "needs omega_n > 0" if w.real <= 0 else
-               "needs zeta >= 0 (negative damping grows)" if z.real < 0 else
-               "puts both poles on the imaginary axis (undamped, not decaying); pass "
-               "allow_unstable=True to accept it" if z.real == 0 and not allow_unstable else "")
-    if problem:
-        raise PoleError(f"zeta={zeta!r}, omega_n={omega_n!r}: {problem}. Fix: give "
-                        "0 < zeta (e.g. 0.7) and omega_n > 0 in rad/s (e.g. 2.0).")
-    return z.real, w.real
 
 
 def gains_from_damping(zeta: float, omega_n: float, *,
@@ -292,200 +120,6 @@ def gains_from_damping(zeta: float, omega_n: float, *,
     z, w = _checked_damping(zeta, omega_n, allow_unstable)
     k0, k1 = _finite((w * w, 2.0 * z * w), "the gains", (zeta, omega_n))
     return (k0, k1)
-
-
-def poles_from_damping(zeta: float, omega_n: float, *,
-                       allow_unstable: bool = False) -> tuple[complex, complex]:
-    """The two poles of ``s^2 + 2 zeta omega_n s + omega_n^2`` (input for design_gains).
-
-    Examples
-    --------
-    >>> poles_from_damping(0.6, 5.0)
-    ((-3+4j), (-3-4j))
-    >>> poles_from_damping(1.25, 4.0)
-    ((-2+0j), (-8+0j))
-    """
-    z, w = _checked_damping(zeta, omega_n, allow_unstable)
-    if z >= 1:
-        root = w * math.sqrt(z * z - 1.0)
-        fast, slow = _finite((-z * w + root, -z * w - root), "the poles", (zeta, omega_n))
-        return (complex(fast, 0.0), complex(slow, 0.0))
-    re, im = _finite((-z * w, w * math.sqrt(1.0 - z * z)), "the poles", (zeta, omega_n))
-    return (complex(re, im), complex(re, -im))
-
-
-def _channels(obj: object, what: str) -> list:
-    """One flat sequence of numbers is one channel; a sequence of sequences is several."""
-    if isinstance(obj, _TEXT) or not hasattr(obj, "__iter__"):
-        raise PoleError(f"{what}: expected numbers, got {type(obj).__name__} {obj!r}. Fix: "
-                        "give e.g. [-1, -2] or [[-1, -2], [-3]]; text goes to parse_poles.")
-    items = list(obj)
-    kinds = {isinstance(i, (list, tuple, np.ndarray)) and np.ndim(i) >= 1 for i in items}
-    if kinds == {True, False}:
-        raise PoleError(f"{what}: {obj!r} mixes numbers and lists. Fix: give one flat list "
-                        "(one channel) or a list of lists (one per channel).")
-    return [list(i) for i in items] if kinds == {True} else [items]
-
-
-def _checked_gains(gains: list, where: str) -> list[float]:
-    if not gains:
-        raise PoleError(f"{where}: no gains; a channel of order r has r gains. Fix: give "
-                        "e.g. (2.0, 3.0) for r = 2.")
-    values = [_as_number(g, f"{where}[{j}]") for j, g in enumerate(gains)]
-    for j, z in enumerate(values):
-        if z.imag:
-            raise PoleError(f"{where}[{j}]: the gain {gains[j]!r} is complex; gains are "
-                            "real. Fix: derive them with gains_from_poles.")
-    return [z.real for z in values]
-
-
-def error_dynamics(gains_or_sets: Sequence, *, name: str = "error_dynamics"
-                   ) -> control.StateSpace:
-    """The error dynamics (3.5): a block-diagonal chain of integrators closed by the gains.
-
-    Channel i of order r: state ``(e_i, ..., e_i^(r-1))`` named ``ei, ei_d1, ...``, companion
-    block ``[[0, 1, 0, ...], ..., [-k0, ..., -k_{r-1}]]``, input ``dwi`` (a disturbance of the
-    virtual input w_i) on its last row, output ``ei``, ``D = 0``.
-
-    Parameters
-    ----------
-    gains_or_sets : sequence of float, or sequence of sequences of float
-        One channel's gains ``(k_0, ..., k_{r-1})``, or one such sequence per channel.
-    name : str, default 'error_dynamics'
-        The python-control system name.
-
-    Returns
-    -------
-    control.StateSpace
-
-    Examples
-    --------
-    >>> import control
-    >>> sys = error_dynamics((2.0, 3.0))
-    >>> sys.A
-    array([[ 0.,  1.],
-           [-2., -3.]])
-    >>> sorted(control.poles(sys).real.tolist())
-    [-2.0, -1.0]
-    >>> error_dynamics([(2.0, 3.0), (5.0,)]).state_labels
-    ['e0', 'e0_d1', 'e1']
-    """
-    blocks = [_checked_gains(g, f"channel {i} gains")
-              for i, g in enumerate(_channels(gains_or_sets, "gains"))]
-    n, m = sum(len(g) for g in blocks), len(blocks)
-    A, B, C = np.zeros((n, n)), np.zeros((n, m)), np.zeros((m, n))
-    states, row = [], 0
-    for i, g in enumerate(blocks):
-        r = len(g)
-        A[row:row + r - 1, row + 1:row + r] = np.eye(r - 1)
-        A[row + r - 1, row:row + r] = -np.asarray(g)
-        B[row + r - 1, i] = C[i, row] = 1.0
-        states += [f"e{i}"] + [f"e{i}_d{j}" for j in range(1, r)]
-        row += r
-    import control
-    return control.ss(A, B, C, np.zeros((m, m)), states=states, name=name,
-                      inputs=[f"dw{i}" for i in range(m)], outputs=[f"e{i}" for i in range(m)])
-
-
-def _weights(coeffs: np.ndarray) -> np.ndarray:
-    """Denominators of coefficient errors; a zero coefficient (possible only for unstable
-    sets: stable polynomials have all coefficients > 0) uses the largest one."""
-    w = np.abs(coeffs)
-    return np.where(w > 0, w, w.max())
-
-
-def _perturbation_radius(poles: list[complex], coeffs: np.ndarray, eta: float) -> np.ndarray:
-    """Relative first-order root movement ``rho`` caused by relative coefficient errors eta."""
-    from scipy.optimize import brentq
-    w, r = _weights(coeffs), len(poles)
-    out = np.empty(r)
-    for i, p in enumerate(poles):
-        rhs = eta * sum(w[r - j] * abs(p) ** j for j in range(r))
-        if not math.isfinite(rhs):  # overflow: check_gains refuses the non-finite radius
-            out[i] = math.inf
-            continue
-        gaps = np.array([abs(p - q) for k, q in enumerate(poles) if k != i])
-
-        def excess(x, gaps=gaps, rhs=rhs):
-            return x * np.prod(gaps + x) - rhs
-        # excess(hi) >= hi**r - rhs > 0 at hi = 2 rhs^(1/r), since all gaps >= 0
-        rho = brentq(excess, 0.0, 2.0 * rhs ** (1.0 / r), xtol=1e-300, rtol=1e-6)
-        out[i] = rho / (abs(p) or 1.0)
-    return out
-
-
-@dataclass(frozen=True, repr=False)
-class GainCheck:
-    """python-control's view of one channel's gains and the numbers of both checks
-    (:func:`check_gains`)."""
-
-    poles: np.ndarray       # closed-loop poles computed by python-control
-    wn: np.ndarray          # natural frequencies (control.damp)
-    zeta: np.ndarray        # damping ratios (control.damp)
-    coef_err: float         # relative error of the rebuilt characteristic polynomial
-    pole_err: float         # largest relative pole error, matched one-to-one
-    tol: float              # largest pole tolerance applied
-
-    def __repr__(self) -> str:
-        return (f"GainCheck(poles={short(', '.join(map(_fmt, self.poles)))}, coefficient "
-                f"error {self.coef_err:.2g}, pole error {self.pole_err:.2g} (tolerance "
-                f"{self.tol:.2g}))")
-
-
-def check_gains(poles: Sequence[complex], gains: Sequence[float]) -> GainCheck:
-    """Check one channel's gains against its desired poles with python-control.
-
-    The error dynamics (3.5) of ``gains`` are built as a ``control.StateSpace``; their
-    poles (``control.damp``) must give back the characteristic polynomial of ``poles``
-    to :data:`COEF_RTOL` and the poles themselves to :data:`POLE_RTOL` (looser, with the
-    bound printed, for clustered or repeated poles).
-
-    Raises
-    ------
-    PoleError
-        When either check fails (the message gives both numbers), for malformed poles or
-        gains (see :func:`gains_from_poles`; bools are refused), a count mismatch, or a
-        check whose numbers overflow the range of a double.
-
-    Examples
-    --------
-    >>> check_gains([-1, -2], (2.0, 3.0)).coef_err < 1e-15
-    True
-    """
-    poles = _checked_poles(poles, None, True)
-    gains = tuple(_checked_gains(list(_channels(gains, "gains")[0]), "gains"))
-    if len(gains) != len(poles):
-        raise PoleError(f"check_gains: {len(poles)} poles but {len(gains)} gains {gains}; a "
-                        "channel of order r has r of each. Fix: pass the gains of these poles "
-                        "(gains_from_poles).")
-    import control
-    from scipy.optimize import linear_sum_assignment
-    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        wn, zeta, computed = control.damp(error_dynamics(gains), doprint=False)
-        desired = _char_poly(poles)
-        coef_err = float(np.max(np.abs(np.real(np.poly(computed)) - desired)
-                                / _weights(desired)))
-        tol = np.maximum(POLE_RTOL, POLE_SAFETY * _perturbation_radius(
-            poles, desired, max(coef_err, _EPS)))
-    if not (math.isfinite(coef_err) and np.all(np.isfinite(tol))
-            and np.all(np.isfinite(computed))):
-        raise PoleError(f"poles {[_fmt(p) for p in poles]}: the check of these gains "
-                        "overflows the range of a double (the characteristic polynomial or "
-                        "its sensitivity is beyond 1.8e308). Fix: rescale time (e.g. s -> ms) "
-                        "so that the poles are moderate.")
-    d = np.asarray(poles)
-    rel = np.abs(computed[:, None] - d[None, :]) / np.where(d == 0, 1.0, np.abs(d))[None, :]
-    rows, cols = linear_sum_assignment(rel / tol[None, :])
-    if coef_err > COEF_RTOL or np.any(rel[rows, cols] > tol[cols]):
-        mags = [abs(p) for p in poles if p] or [1.0]
-        raise PoleError(
-            f"poles {[_fmt(p) for p in poles]}: python-control's closed-loop poles give the "
-            f"characteristic polynomial to {coef_err:.2g} (needed {COEF_RTOL:g}) and the poles "
-            f"to {rel[rows, cols].max():.2g} (needed {tol.max():.2g}); |p| spans "
-            f"{math.log10(max(mags) / min(mags)):.1f} decades. Fix: rescale time (e.g. s -> "
-            "ms) so that the poles of one channel lie within a few decades.")
-    return GainCheck(computed, wn, zeta, coef_err, float(rel[rows, cols].max()),
-                         float(tol.max()))
 
 
 @dataclass(frozen=True, repr=False)
@@ -697,39 +331,3 @@ def design_gains(poles_or_sets: Sequence, *, allow_unstable: bool = False) -> Ga
         max_pole_error=max(c.pole_err for c in checks),
         max_coefficient_error=max(c.coef_err for c in checks),
         pole_tolerance=max(c.tol for c in checks))
-
-
-def parse_poles(text: str) -> list[complex]:
-    """Parse comma-separated pole literals such as ``'-1+1j, -1-1j, -2'``; never evaluates.
-
-    Each item, spaces removed, is read by Python's :class:`complex`; at most ``MAX_POLES``
-    items of at most ``MAX_ITEM_CHARS`` characters; non-finite values are refused.
-
-    Examples
-    --------
-    >>> parse_poles("-1+1j, -1-1j, -2")
-    [(-1+1j), (-1-1j), (-2+0j)]
-    """
-    if not isinstance(text, str):
-        raise PoleError(f"parse_poles expects text, got {type(text).__name__} {text!r}. "
-                        "Fix: pass a string such as '-1,-2'.")
-    items = text.split(",")
-    if len(items) > MAX_POLES:
-        raise PoleError(f"{len(items)} poles given; at most {MAX_POLES} are accepted. Fix: "
-                        "give fewer poles.")
-    out = []
-    for i, raw in enumerate(items):
-        item = "".join(raw.split())
-        if len(item) > MAX_ITEM_CHARS:
-            raise PoleError(f"pole item {i} is {len(item)} characters long (at most "
-                            f"{MAX_ITEM_CHARS}): {item[:MAX_ITEM_CHARS]!r}... Fix: shorten it.")
-        try:
-            z = complex(item)
-        except ValueError:
-            z = None
-        if z is None or not cmath.isfinite(z):
-            raise PoleError(f"pole item {i} {raw.strip()!r} is not a finite number. Fix: "
-                            "write poles like -2 or -1+1j, separated by commas.")
-        out.append(z)
-    return out
-

@@ -1,11 +1,16 @@
-"""TOML model files -> :class:`~flatctl.symbolic.System`, parsed safely (no eval).
+"""TOML model files -> :class:`ModelFile` (a :class:`~flatctl.symbolic.System` and what to
+verify or use), parsed safely (no eval).
 
+Owns :class:`ModelFile` -- the parsed file, whose invariants are checked again when it is
+built directly in Python -- and the loaders :func:`loads_model` and :func:`load_model`.
 A model file declares a system dx/dt = f(x, u, p) in the form of the unicycle (3.7)
 and the extended unicycle (3.6); optionally a Lyapunov candidate V with the feedback
 law to verify along the closed loop (Example 3.2.1, (3.10)-(3.11)), and optionally
-the flat outputs z of Section 3.1.1 ((3.3)-(3.5)). For the Lyapunov verifier a file may
-also state assumptions on the parameters, the domain of the states, the equilibrium and
-the region to certify (see :func:`loads_model`).
+the flat outputs z of Section 3.1.1 ((3.3)-(3.5)) (read by :mod:`._modelsymbolic`). For
+the Lyapunov verifier a file may also state assumptions on the parameters, the domain of
+the states, the equilibrium and the region to certify (read by :mod:`._modelverify`; see
+:func:`loads_model`), and the numbers for running the model (``[parameters]`` values,
+``[plan]``: :mod:`._modelsections`).
 
 Expressions are read by :mod:`flatctl.symbolic.parse_expression` (a tokenizer and recursive-descent
 parser that builds sympy objects directly and never evaluates text).
@@ -18,38 +23,43 @@ membership test is against a set or a dict: 20 000 states load in well under a s
 
 from __future__ import annotations
 
-import difflib
-import keyword
-import math
 import os
-from collections import Counter
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from decimal import Decimal
-from fractions import Fraction
 from pathlib import Path
 from typing import cast
 
 import sympy as sp
 
 from ..errors import ModelError
-from ._expression import (
-    _IDENT,
-    _RESERVED,
-    _SYMPY_FAILURES,
-    FUNCTIONS,
-    MAX_EXPRESSION_LENGTH,
-    _parse,
-    _parse_relation,
-    _show,
-    _Token,
-    parse_expression,
-)
 from ._bounds import FILE_SECONDS, time_budget
 from ._display import short
-from ._identifiers import MAX_NAME_LENGTH
+from ._expression import FUNCTIONS, MAX_EXPRESSION_LENGTH, parse_expression
+from ._expression_tokens import _show
 from ._law import FeedbackLaw
-from ._modelsections import PlanSpec, check_parameter_values, read_plan, split_parameters
+from ._modelsections import (
+    PlanSpec,
+    check_parameter_values,
+    read_plan,
+    split_parameters,
+)
+from ._modelsymbolic import (
+    _TOP_KEYS,
+    _check_keys,
+    _declarations,
+    _dynamics,
+    _flatness,
+    _lyapunov,
+)
+from ._modelverify import (
+    _decided,
+    _equilibrium,
+    _exact,
+    _not_a_state,
+    _region,
+    _relations,
+)
 from ._system import System, check_system_name, key_name
 from ._toml import read_toml
 from ._units import with_file_units
@@ -58,344 +68,7 @@ __all__ = ["FUNCTIONS", "MAX_EXPRESSION_LENGTH", "ModelFile", "load_model", "loa
            "parse_expression"]
 
 _MAX_FILE_BYTES = 1_000_000
-_TOP_KEYS = ("name", "states", "inputs", "parameters", "positive", "nonnegative",
-             "dynamics", "lyapunov", "flatness", "assumptions", "domain", "units", "plan")
-_SECTIONS = {"lyapunov": ("V", "law", "equilibrium", "region"), "flatness": ("outputs",)}
-_REGIONS = ("ball", "box")
 _COMPARISONS = ("<", "<=", ">", ">=")
-
-
-def _check_keys(table: Mapping, allowed: tuple[str, ...], where: str) -> None:
-    known = set(allowed)
-    unknown = [k for k in table if k not in known]
-    if unknown:
-        near = difflib.get_close_matches(unknown[0], allowed, n=1)
-        hint = f" (did you mean {near[0]!r}?)" if near else ""
-        raise ModelError(f"{where}: unknown key(s) {unknown}{hint}; allowed: {list(allowed)}. "
-                         "Fix: correct or remove them.")
-
-
-def _table(value: object, where: str) -> dict:
-    if not isinstance(value, dict):
-        raise ModelError(f"{where} must be a TOML table; got {type(value).__name__} "
-                         f"{_show(value)}. Fix: write it as a [section] of key = \"...\" lines.")
-    return value
-
-
-def _names(data: Mapping, key: str, source: str) -> list[str]:
-    value = data.get(key, [])
-    where = f"{source}: key {key!r}"
-    if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
-        raise ModelError(f"{where} must be a list of names such as [\"x\", \"y\"]; got "
-                         f"{type(value).__name__} {_show(value)}.")
-    for name in value:
-        if not name.isascii():
-            bad = next(c for c in name if not c.isascii())
-            raise ModelError(f"{where}: the name {_show(name)} contains the non-ASCII "
-                             f"character U+{ord(bad):04X}. Fix: retype it in ASCII.")
-        if not _IDENT.fullmatch(name) or keyword.iskeyword(name) or name in FUNCTIONS \
-                or name in _RESERVED:
-            raise ModelError(f"{where}: {_show(name)} is not usable as a name (a letter or "
-                             "'_' followed by letters, digits, '_'; not a keyword, function or "
-                             f"one of {sorted(_RESERVED)}). Fix: rename it.")
-        if len(name) > MAX_NAME_LENGTH:
-            raise ModelError(f"{where}: the name {_show(name)} is {len(name)} characters "
-                             f"long; at most {MAX_NAME_LENGTH} are allowed. Fix: shorten it.")
-    if len(set(value)) != len(value):
-        twice = sorted(n for n, count in Counter(value).items() if count > 1)
-        raise ModelError(f"{where} lists {twice} more than once. Fix: list each name once.")
-    return value
-
-
-def _declarations(data: Mapping, source: str) -> dict[str, list[str]]:
-    lists = {k: _names(data, k, source) for k in _TOP_KEYS[1:6]}
-    if not lists["states"]:
-        raise ModelError(f"{source}: key 'states' is empty. Fix: declare at least one state.")
-    assumable = set(lists["states"]) | set(lists["parameters"])
-    for key in ("positive", "nonnegative"):
-        wrong = [n for n in lists[key] if n not in assumable]
-        if wrong:
-            raise ModelError(f"{source}: key {key!r} names {wrong}, which are not states or "
-                             f"parameters; assumptions apply to {sorted(assumable)}. Fix: "
-                             "declare them or correct the names.")
-    both = sorted(set(lists["positive"]) & set(lists["nonnegative"]))
-    if both:
-        raise ModelError(f"{source}: {both} are listed as both 'positive' and 'nonnegative'. "
-                         "Fix: keep one (positive implies nonnegative).")
-    return lists
-
-
-def _dynamics(data: Mapping, lists: Mapping[str, list[str]], source: str) -> System:
-    table = _table(data["dynamics"], f"{source}: [dynamics]")
-    states = lists["states"]
-    declared = set(states)
-    extra = [k for k in table if k not in declared]
-    missing = [s for s in states if s not in table]
-    if extra or missing:
-        wrong = (f"{extra} are not states; " if extra else "") + (
-            f"missing {missing}; " if missing else "")
-        raise ModelError(f"{source}: [dynamics] must give each state once; {wrong}states: "
-                         f"{states}. Fix: one line per state, e.g. {states[0]} = \"...\".")
-    assume = {n: {"positive": True} for n in lists["positive"]}
-    assume.update({n: {"nonnegative": True} for n in lists["nonnegative"]})
-    names = [*states, *lists["inputs"], *lists["parameters"]]
-    symbols = {n: sp.Symbol(n, real=True, **assume.get(n, {})) for n in names}
-    rows = [_parse(table[s], symbols, f"{source}: [dynamics].{s}",
-                   parameters=lists["parameters"]) for s in states]
-    try:
-        return System.create(data["name"], [symbols[n] for n in states],
-                             [symbols[n] for n in lists["inputs"]], rows,
-                             [symbols[n] for n in lists["parameters"]], lists["positive"],
-                             lists["nonnegative"])
-    except ModelError as exc:
-        raise ModelError(f"{source}: {exc}") from exc
-
-
-def _allowed(system: System, what: str) -> tuple[dict, dict]:
-    symbols = {s.name: s for s in (*system.states, *system.parameters)}
-    refused = {u.name: f"{u.name!r} is an input; {what} may use states and parameters only"
-               for u in system.inputs}
-    return symbols, refused
-
-
-def _lyapunov(system: System, section: object, source: str):
-    if section is None:
-        return None, None
-    table = _table(section, f"{source}: [lyapunov]")
-    _check_keys(table, _SECTIONS["lyapunov"], f"{source}: [lyapunov]")
-    if "V" not in table:
-        raise ModelError(f"{source}: [lyapunov] needs the key 'V' (the candidate). Fix: add "
-                         "V = \"...\" or remove the section.")
-    symbols, refused = _allowed(system, "V")
-    V = _parse(table["V"], symbols, f"{source}: [lyapunov].V", refused, system.parameter_names)
-    if "law" not in table and system.inputs:
-        raise ModelError(f"{source}: [lyapunov] needs a [lyapunov.law] table with one "
-                         f"expression per input {list(system.input_names)}. Fix: add it.")
-    law_table = _table(table.get("law", {}), f"{source}: [lyapunov.law]")
-    _check_keys(law_table, system.input_names, f"{source}: [lyapunov.law]")
-    missing = [u for u in system.input_names if u not in law_table]
-    if missing:
-        raise ModelError(f"{source}: [lyapunov.law] misses the inputs {missing}. Fix: give "
-                         "one expression per input.")
-    symbols, refused = _allowed(system, "a law")
-    law = {u: _parse(e, symbols, f"{source}: [lyapunov.law].{u}", refused,
-                     system.parameter_names) for u, e in law_table.items()}
-    try:
-        return V, system.law(law)
-    except ModelError as exc:
-        raise ModelError(f"{source}: [lyapunov.law]: {exc}") from exc
-
-
-def _flatness(system: System, section: object, source: str):
-    if section is None:
-        return None
-    where = f"{source}: [flatness]"
-    table = _table(section, where)
-    _check_keys(table, _SECTIONS["flatness"], where)
-    outputs = table.get("outputs")
-    if not isinstance(outputs, list) or not outputs:
-        raise ModelError(f"{where}.outputs must be a non-empty list of expressions such as "
-                         f"[\"x\", \"y\"]; got {_show(outputs)}.")
-    symbols, refused = _allowed(system, "a flat output")
-    parsed = tuple(_parse(e, symbols, f"{where}.outputs[{i}]", refused, system.parameter_names)
-                   for i, e in enumerate(outputs))
-    return parsed
-
-
-# --------------------------------------------------------------- verifier keys
-def _rational(value: object, where: str, what: str) -> sp.Rational:
-    """A number of a model file, exactly: a float by its decimal text (0.1 -> 1/10).
-
-    TOML floats arrive as :class:`~decimal.Decimal` (their literal text); Python floats
-    are read by ``repr``; strings by the expression parser (no names), e.g. ``"1/3"``.
-    """
-    if isinstance(value, sp.Rational):
-        return value
-    if isinstance(value, Fraction):
-        return sp.Rational(value.numerator, value.denominator)
-    if isinstance(value, bool) or not isinstance(value, (int, float, Decimal, str)):
-        raise ModelError(f"{where}: {what} must be a number such as 1 or 0.5; got "
-                         f"{type(value).__name__} {_show(value)}. Fix: write a number.")
-    if (isinstance(value, Decimal) and not value.is_finite()) or (
-            isinstance(value, float) and not math.isfinite(value)):
-        raise ModelError(f"{where}: {what} must be finite; got {value}. Fix: write a "
-                         "finite number.")
-    text = value if isinstance(value, str) else repr(value) if isinstance(value, float) \
-        else str(value)
-    number = _parse(text, {}, where)
-    if not number.is_Rational:
-        raise ModelError(f"{where}: {what} must be a rational number; got {number} from "
-                         f"{text!r}. Fix: write a decimal or a fraction, e.g. 0.5 or \"1/3\".")
-    return number
-
-
-def _decided(relation: sp.Relational) -> bool | None:
-    """True or False when sympy decides the relation from the symbols' signs, else None."""
-    try:
-        value = type(relation)(relation.lhs, relation.rhs)  # evaluated this time
-    except _SYMPY_FAILURES:  # a comparison sympy cannot make: undecided
-        return None
-    return True if value is sp.true else False if value is sp.false else None
-
-
-def _whole(text: str) -> _Token:
-    """The whole (stripped) text as one token, for errors about a relation as a whole."""
-    return _Token("arg", text.strip(), len(text) - len(text.lstrip()))
-
-
-def _relations(system: System, value: object, key: str, source: str) -> tuple:
-    """Top-level ``assumptions`` (parameters only) or ``domain`` (states and parameters)."""
-    if value is None:
-        return ()
-    where = f"{source}: {key}"
-    example = '["rho < 1", "a*b > 1"]' if key == "assumptions" else '["x > -1"]'
-    if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
-        raise ModelError(f"{where} must be a list of relations such as {example}; got "
-                         f"{type(value).__name__} {_show(value)}. Fix: write each relation as "
-                         "a quoted string in a list.")
-    params = {p.name: p for p in system.parameters}
-    refused: dict[str, str | tuple[str, str]] = {
-        u: (f"{u!r} is an input; {key} may not use inputs", "inputs follow from the law; "
-            f"{'constrain parameters' if key == 'assumptions' else 'constrain the states'}")
-        for u in system.input_names}
-    if key == "assumptions":
-        symbols = params
-        refused.update({x: (f"{x!r} is a state; assumptions constrain parameters only",
-                            f"put a condition on the states in the top-level key 'domain', "
-                            f"e.g. domain = [\"{x} > -1\"]") for x in system.state_names})
-    else:
-        symbols = {**{s.name: s for s in system.states}, **params}
-    out = []
-    for i, text in enumerate(value):
-        parts = _parse_relation(text, symbols, f"{where}[{i}]", refused, system.parameter_names)
-        if key == "domain" and not parts.relation.free_symbols & set(system.states):
-            raise parts.parser.error(_whole(text), "a domain relation must involve a state",
-                                     "put a condition on parameters alone in the top-level "
-                                     "key 'assumptions'")
-        if _decided(parts.relation) is False:
-            raise parts.parser.error(_whole(text), "this relation is false for every value "
-                                     "the declarations allow", "correct it, or the signs "
-                                     "declared in 'positive' and 'nonnegative'")
-        out.append(parts.relation)
-    return tuple(out)
-
-
-def _not_a_state(system: System, name: str, where: str, fix: str) -> ModelError:
-    role = ("is an input, not a state" if name in system.input_names else
-            "is a parameter, not a state" if name in system.parameter_names else
-            "is not a declared state")
-    near = difflib.get_close_matches(name, system.state_names, n=1)
-    hint = f" (did you mean {near[0]!r}?)" if near else ""
-    return ModelError(f"{where}: the key {name!r} {role}{hint}; states: "
-                      f"{list(system.state_names)}. Fix: {fix}.")
-
-
-def _equilibrium(system: System, value: object, source: str) -> dict | None:
-    """``[lyapunov].equilibrium = {x = 1, y = "sqrt(k)"}``; unlisted states are 0."""
-    if value is None:
-        return None
-    where = f"{source}: [lyapunov].equilibrium"
-    first = system.state_names[0]
-    if not isinstance(value, dict):
-        raise ModelError(f"{where} must be a table of state = value such as {{{first} = 1}}; "
-                         f"got {type(value).__name__} {_show(value)}. Fix: write equilibrium "
-                         f"= {{{first} = 0}} (unlisted states are 0).")
-    states = set(system.state_names)
-    for name in value:
-        if name not in states:
-            raise _not_a_state(system, name, where, "give values of states only (unlisted "
-                               "states are 0)")
-    params = {p.name: p for p in system.parameters}
-    refused: dict[str, str | tuple[str, str]] = {
-        n: (f"{n!r} is {role}; an equilibrium value is a number or an expression in "
-            "parameters", "give the value itself, e.g. 1 or \"sqrt(k)\" with k a parameter")
-        for role, names in (("a state", system.state_names), ("an input", system.input_names))
-        for n in names}
-    out: dict[sp.Symbol, sp.Expr] = {}
-    for s in system.states:
-        v, w = value.get(s.name, 0), f"{where}.{s.name}"
-        out[s] = (_parse(v, params, w, refused, system.parameter_names) if isinstance(v, str)
-                  else _rational(v, w, "an equilibrium value"))
-    return out
-
-
-def _region(system: System, value: object, source: str) -> tuple | None:
-    """``[lyapunov].region``: "V <= c", {ball = r} or {box = {x = [lo, hi], ...}}."""
-    if value is None:
-        return None
-    where = f"{source}: [lyapunov].region"
-    if isinstance(value, str):
-        V = sp.Symbol("V", real=True)
-        symbols = {**{s.name: s for s in (*system.states, *system.parameters)}, "V": V}
-        refused = {u: (f"{u!r} is an input", "a sublevel region is V <= c with c a positive "
-                       "number, e.g. region = \"V <= 2\"") for u in system.input_names}
-        parts = _parse_relation(value, symbols, where, refused, system.parameter_names)
-        rel, error = parts.relation, parts.parser.error
-        if rel.lhs != V:
-            raise error(parts.left, "a sublevel region is written V <= c, with the candidate "
-                        "V alone on the left", "write e.g. region = \"V <= 2\"")
-        if parts.op.text != "<=":
-            raise error(parts.op, "a sublevel region is the closed set V <= c", "write "
-                        "region = \"V <= 2\"; other regions are {ball = r} or {box = {...}}")
-        if not (rel.rhs.is_Rational and rel.rhs > 0):
-            raise error(parts.right, "the level c of V <= c must be a positive number",
-                        "write a positive decimal or fraction, e.g. V <= 2 or V <= 1/2")
-        return ("sublevel", rel.rhs)
-    if not isinstance(value, dict) or len(value) != 1:
-        raise ModelError(f"{where} must be \"V <= c\", {{ball = r}} or {{box = {{x = [lo, hi]}}}}"
-                         f"; got {type(value).__name__} {_show(value)}. Fix: write one of "
-                         "these forms.")
-    _check_keys(value, _REGIONS, where)
-    (kind, spec), = value.items()
-    if kind == "ball":
-        radius = _rational(spec, f"{where}.ball", "the radius")
-        if radius <= 0:
-            raise ModelError(f"{where}.ball: the radius must be > 0; got {spec}. Fix: write a "
-                             "positive radius, e.g. {ball = 0.5}.")
-        return ("ball", radius)
-    if not isinstance(spec, dict) or not spec:
-        raise ModelError(f"{where}.box must be a non-empty table of state = [lo, hi] such as "
-                         f"{{{system.state_names[0]} = [-1, 1]}}; got {_show(spec)}. Fix: "
-                         "bound at least one state (states not listed are unbounded).")
-    box, states = {}, set(system.state_names)
-    for name, bounds in spec.items():
-        w = f"{where}.box.{name}"
-        if name not in states:
-            raise _not_a_state(system, name, f"{where}.box", "bound states only")
-        if not isinstance(bounds, list) or len(bounds) != 2:
-            raise ModelError(f"{w} must be an interval [lo, hi] of two numbers; got "
-                             f"{_show(bounds)}. Fix: write e.g. {name} = [-1, 1].")
-        lo, hi = (_rational(b, w, "a bound") for b in bounds)
-        if not lo < hi:
-            raise ModelError(f"{w}: the interval [{bounds[0]}, {bounds[1]}] needs lo < hi; got "
-                             f"lo = {lo} >= hi = {hi}. Fix: write [lo, hi] with lo < hi.")
-        box[system[name]] = (lo, hi)
-    return ("box", {s: box[s] for s in system.states if s in box})
-
-
-def _exact(value: object, system: System | None, where: str, what: str) -> sp.Expr:
-    """A value given to :class:`ModelFile` directly: a Python number exactly (a float by its
-    decimal text), or (with a ``system``) a sympy expression in its parameters. Text is
-    never parsed here."""
-    if isinstance(value, str):
-        kinds = "a number" if system is None else "a number or a sympy expression"
-        raise ModelError(f"{where}: {what} is the string {_show(value)}; text is parsed only "
-                         f"in model files. Fix: give {kinds}.")
-    if isinstance(value, (int, float, Fraction, Decimal, sp.Rational)) and \
-            not isinstance(value, bool):
-        return _rational(value, where, what)
-    if system is None:
-        raise ModelError(f"{where}: {what} must be a number; got {type(value).__name__} "
-                         f"{_show(value)}. Fix: give an int, float or Fraction.")
-    try:
-        expr = system.expr(value, what, allow_inputs=False)
-    except ModelError as exc:
-        raise ModelError(f"{where}: {exc}") from exc
-    states = sorted(s.name for s in expr.free_symbols & set(system.states))
-    if states:
-        raise ModelError(f"{where}: {what} {expr} uses the state(s) {states}. Fix: use "
-                         "numbers and parameters only.")
-    return expr
 
 
 @dataclass(frozen=True, repr=False)

@@ -29,7 +29,7 @@ from types import MappingProxyType
 import sympy as sp
 
 from ..errors import ModelError
-from ._expression import _show
+from ._expression_tokens import _show
 from ._system import System, check_parameter_sign
 
 __all__ = ["MAX_PLAN_INTERVALS", "PLAN_KEYS", "PlanSpec", "check_parameter_values",

@@ -25,10 +25,12 @@ from ._certificates import (
     TermSplit,
     ZeroPoint,
 )
-from ._boxes import (
+from ._box_certificates import (
     EnclosureCertificate,
     NegativeOnBoxCertificate,
     SublevelCertificate,
+)
+from ._boxes import (
     box_encloses_component,
     certify_negative,
     check_encloses,

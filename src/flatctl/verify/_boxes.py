@@ -1,505 +1,54 @@
 """Box certificates: ``expr < 0`` on a box (or box ∩ {V <= c}) minus the equilibrium, and
 ``V > c`` on a box's boundary, by branch and bound on rigorous interval bounds.
 
-Each search returns a frozen certificate (exact boxes, exact numbers) and each has a
-separate checker that recomputes every claim: every leaf at the certificate's precision,
-the exact Hessian test and the third-derivative bound of the local argument, and coverage
-by replaying the bisection exactly (the leaves are listed in depth-first order).
-
-The local argument (near the center x0, where interval bounds of expr cannot be < 0):
-let f(x0) = 0, grad f(x0) = 0, -H - mu*I PSD for the Hessian H at x0 and a rational
-mu > 0, and |d^3 f/dx_i dx_j dx_k| <= M on the cube Q = x0 + [-rho, rho]^n. For x in Q,
-h = x - x0, Taylor's theorem with the Lagrange remainder along the segment [x0, x] (inside
-the convex Q) gives f(x) = h^T H h / 2 + R with |R| <= (M/6) sum_ijk |h_i h_j h_k|
-= (M/6) |h|_1^3 <= (M/6) n^(3/2) |h|_2^3, so f(x) <= |h|^2 (-mu/2 + M n^(3/2) |h| / 6),
-which is < 0 for 0 < |h|_2 <= r0 whenever r0 <= rho (then the ball lies in Q) and
-(r0 M)^2 n^3 < 9 mu^2 (checked exactly in rationals). Boxes inside that ball are done.
-f must be smooth on Q: only + * powers exp log sin cos tan sinh cosh tanh atan asin acos
-are admitted, and f with its first, second and third partials must have finite interval
-bounds on Q (so no pole, no log of a nonpositive or sqrt of a touching-zero argument).
+Owns the searches (:func:`certify_negative`, :func:`box_encloses_component`, and
+:func:`max_sublevel_interval`, the largest level c with a checked
+:class:`~flatctl.verify._box_certificates.SublevelCertificate`) and the separate checkers
+(:func:`check_negative`, :func:`check_encloses`, :func:`check_sublevel`). Each search
+returns a frozen certificate (exact boxes, exact numbers; :mod:`._box_certificates`) and
+each checker recomputes every claim: every leaf at the certificate's precision
+(:mod:`._box_bounds`), the exact Hessian test and the third-derivative bound of the local
+argument near the center (:mod:`._local_argument`, which states it), and coverage by
+replaying the bisection exactly (the leaves are listed in depth-first order;
+:mod:`._box_bisection`). Floating point only ever rejects (a sampled point where the
+claim fails), never accepts.
 """
 
 from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
 from fractions import Fraction
-from functools import lru_cache
 
 import numpy as np
 import sympy as sp
-from mpmath.libmp import fzero, mpf_gt, mpf_lt, mpi_add, mpi_mul, mpi_sub
 
 from ..errors import InputError
 from ..symbolic import as_sympy
-from ._interval import (
-    DEFAULT_PREC,
-    compile_expression,
-    mpf_to_fraction,
-    rational_box,
-    rational_interval,
-    sign_at,
-    to_fraction,
+from ._box_bisection import (
+    _as_box,
+    _as_point,
+    _ball_test,
+    _branch_and_bound,
+    _center_inside,
+    _dyadic_floor,
+    _face,
+    _malformed,
+    _replay,
+    _within,
 )
-
-__all__ = ["EnclosureCertificate", "LocalArgument", "NegativeOnBoxCertificate",
-           "SublevelCertificate", "box_encloses_component", "certify_negative",
-           "check_encloses", "check_negative", "check_sublevel", "max_sublevel_interval"]
-
-_SMOOTH = (sp.Add, sp.Mul, sp.Pow, sp.exp, sp.log, sp.sin, sp.cos, sp.tan, sp.sinh, sp.cosh,
-           sp.tanh, sp.atan, sp.asin, sp.acos)
-
-
-def _s(q) -> str | None:
-    return None if q is None else str(Fraction(q))
-
-
-def _box_json(b):
-    return [[_s(lo), _s(hi)] for lo, hi in b]
-
-
-# --------------------------------------------------------------------- certificates
-@dataclass(frozen=True)
-class LocalArgument:
-    """What the local argument used: Hessian H at the center, mu with -H - mu*I PSD, and
-    M bounding every third partial on the cube center + [-rho, rho]^n."""
-
-    hessian: tuple[tuple[Fraction, ...], ...]
-    mu: Fraction
-    rho: Fraction
-    third_bound: Fraction
-
-    def to_json(self):
-        return {"hessian": [[_s(v) for v in row] for row in self.hessian], "mu": _s(self.mu),
-                "rho": _s(self.rho), "third_bound": _s(self.third_bound)}
-
-
-@dataclass(frozen=True, repr=False)
-class NegativeOnBoxCertificate:
-    """expr < 0 on (box ∩ {region_V <= region_c}) minus the center (checked by
-    :func:`check_negative`). Leaves are listed in depth-first bisection order; on each, the
-    interval bound gives expr < 0 or region_V > region_c; the Euclidean ball of radius
-    ``local_radius`` around the center is covered by the local argument."""
-
-    expr: sp.Expr
-    variables: tuple[sp.Symbol, ...]
-    center: tuple[Fraction, ...] | None
-    box: tuple[tuple[Fraction, Fraction], ...]
-    leaves: tuple[tuple[tuple[Fraction, Fraction], ...], ...]
-    local_radius: Fraction | None
-    local_bounds: LocalArgument | None
-    region_V: sp.Expr | None = None
-    region_c: Fraction | None = None
-    prec: int = DEFAULT_PREC
-
-    def __repr__(self):
-        region = "" if self.region_V is None else f" on {{V <= {self.region_c}}}"
-        return (f"NegativeOnBoxCertificate({self.expr} < 0{region}, {len(self.leaves)} leaves,"
-                f" local radius {self.local_radius})")
-
-    def to_json(self):
-        return {"expr": str(self.expr), "variables": [str(v) for v in self.variables],
-                "center": None if self.center is None else [_s(v) for v in self.center],
-                "box": _box_json(self.box), "leaves": [_box_json(b) for b in self.leaves],
-                "local_radius": _s(self.local_radius),
-                "local_bounds": None if self.local_bounds is None else self.local_bounds.to_json(),
-                "region_V": None if self.region_V is None else str(self.region_V),
-                "region_c": _s(self.region_c), "prec": self.prec}
-
-
-@dataclass(frozen=True, repr=False)
-class EnclosureCertificate:
-    """V > c on every face of ``box`` and the center (V(center) <= c) strictly inside it, so
-    the connected component of {V <= c} containing the center lies in the box. ``faces``
-    holds (axis, side 0 = lower / 1 = upper, leaves in depth-first bisection order)."""
-
-    V: sp.Expr
-    c: Fraction
-    variables: tuple[sp.Symbol, ...]
-    center: tuple[Fraction, ...]
-    box: tuple[tuple[Fraction, Fraction], ...]
-    faces: tuple[tuple[int, int, tuple], ...]
-    prec: int = DEFAULT_PREC
-
-    def __repr__(self):
-        n = sum(len(f[2]) for f in self.faces)
-        return f"EnclosureCertificate(V > {self.c} on the box boundary, {n} face pieces)"
-
-    def to_json(self):
-        return {"V": str(self.V), "c": _s(self.c), "variables": [str(v) for v in self.variables],
-                "center": [_s(v) for v in self.center], "box": _box_json(self.box),
-                "faces": [[a, s, [_box_json(b) for b in leaves]] for a, s, leaves in self.faces],
-                "prec": self.prec}
-
-
-@dataclass(frozen=True, repr=False)
-class SublevelCertificate:
-    """The component of {V <= c} containing the center lies in the box (``enclosure``) and
-    Vdot < 0 on it minus the center (``negative``, with region V <= c on the same box)."""
-
-    c: Fraction
-    enclosure: EnclosureCertificate
-    negative: NegativeOnBoxCertificate
-
-    def __repr__(self):
-        return (f"SublevelCertificate(Vdot < 0 on {{V <= {self.c}}}, "
-                f"{len(self.negative.leaves)} leaves)")
-
-    def to_json(self):
-        return {"c": _s(self.c), "enclosure": self.enclosure.to_json(),
-                "negative": self.negative.to_json()}
-
-
-# ------------------------------------------------------------------- exact geometry
-def _as_box(box, variables):
-    out = tuple((to_fraction(box[v][0]), to_fraction(box[v][1])) for v in variables)
-    if any(lo > hi for lo, hi in out):
-        raise InputError(f"empty box {out}")
-    return out
-
-
-def _as_point(point, variables):
-    return tuple(to_fraction(point[v]) for v in variables)
-
-
-def _bisect(b):
-    i = max(range(len(b)), key=lambda k: (b[k][1] - b[k][0], -k))
-    lo, hi = b[i]
-    mid = (lo + hi) / 2
-    return b[:i] + ((lo, mid),) + b[i + 1:], b[:i] + ((mid, hi),) + b[i + 1:]
-
-
-def _width(b):
-    return max(hi - lo for lo, hi in b)
-
-
-def _within(inner, outer):
-    return all(olo <= ilo and ihi <= ohi for (ilo, ihi), (olo, ohi) in zip(inner, outer))
-
-
-def _ball_test(center, radius):
-    if radius is None:
-        return lambda b: False
-    r2 = radius * radius
-    return lambda b: sum(max((lo - c) ** 2, (hi - c) ** 2)
-                         for (lo, hi), c in zip(b, center)) <= r2
-
-
-def _malformed(root, leaves, prec):
-    """Why the leaves cannot be checked (wrong shape, not exact, degenerate), or None."""
-    if not (isinstance(prec, int) and 10 <= prec <= 100000):
-        return f"precision {prec!r} out of range"
-    for leaf in leaves:
-        if len(leaf) != len(root) or not all(
-                isinstance(lo, Fraction) and isinstance(hi, Fraction)
-                and (lo < hi or (lo == hi and rlo == rhi))
-                for (lo, hi), (rlo, rhi) in zip(leaf, root)):
-            return f"malformed leaf {leaf!r}"
-    return None
-
-
-def _replay(root, leaves, covered):
-    """None if the leaves (depth-first order) and ``covered`` partition ``root`` under the
-    bisection rule, else the reason. Exact rational arithmetic throughout."""
-    pos, stack = 0, [root]
-    while stack:
-        b = stack.pop()
-        if covered(b):
-            continue
-        nxt = leaves[pos] if pos < len(leaves) else None
-        if nxt == b:
-            pos += 1
-        elif nxt is not None and _within(nxt, b):
-            left, right = _bisect(b)
-            stack += [right, left]
-        else:
-            return f"the box {[[str(v) for v in s] for s in b]} is covered by no leaf"
-    return None if pos == len(leaves) else f"{len(leaves) - pos} leaves outside the bisection"
-
-
-def _branch_and_bound(root, decide, covered, *, deadline, max_boxes, refute=None, depth=40):
-    """Depth-first bisection; (leaves, "") or (None, reason). ``refute(box)`` may prove the
-    claim false at a point of an undecided box (the search then stops at once)."""
-    floor = _width(root) / 2 ** depth
-    stack, leaves, count = [root], [], 0
-    while stack:
-        count += 1
-        if count > max_boxes:
-            return None, f"more than {max_boxes} boxes"
-        if deadline is not None and time.monotonic() > deadline:
-            return None, f"deadline exceeded after {count} boxes"
-        b = stack.pop()
-        if covered(b):
-            continue
-        if decide(b):
-            leaves.append(b)
-            continue
-        if _width(b) <= floor:
-            return None, f"undecided at the smallest width near {[float(lo) for lo, _ in b]}"
-        if refute is not None and refute(b):
-            return None, f"the claim fails at the midpoint of {_box_json(b)}"
-        left, right = _bisect(b)
-        stack += [right, left]
-    return leaves, ""
-
-
-class _Bound:
-    """A rigorous one-sided bound (upper or lower) of expr on exact boxes: the natural
-    interval extension, refined for smooth expressions by monotonicity (a partial
-    derivative of one sign on the box moves the extreme to a face) and the mean-value form
-    f(m) + grad f(B') . (B' - m) on the reduced box B'."""
-
-    def __init__(self, expr, variables, prec, upper):
-        self.tape = compile_expression(expr, variables)
-        self.grads = _gradient_tapes(expr, variables)
-        self.prec, self.k = prec, 1 if upper else 0
-
-    def _run(self, tapes, b):
-        ivs = rational_box(b, self.prec)
-        outs = [t.run(ivs, self.prec) for t in tapes]
-        return None if any(o is None for o in outs) else outs
-
-    def natural(self, b):
-        out = self._run((self.tape,), b)
-        return None if out is None else out[0][self.k]
-
-    def refined(self, b):
-        g = None if self.grads is None else self._run(self.grads, b)
-        if g is None:
-            return None
-        pieces = list(b)
-        for i, (lo, hi) in enumerate(g):
-            if mpf_gt(lo, fzero) or mpf_lt(hi, fzero):  # monotone in x_i on the box
-                end = b[i][1] if mpf_gt(lo, fzero) == (self.k == 1) else b[i][0]
-                pieces[i] = (end, end)
-        faces = tuple(pieces)
-        g = g if faces == b else self._run(self.grads, faces)
-        mid = tuple((lo + hi) / 2 for lo, hi in faces)
-        fm = self._run((self.tape,), tuple((m, m) for m in mid))
-        nat = self._run((self.tape,), faces)
-        if g is None or fm is None or nat is None:
-            return None
-        out, prec = fm[0], self.prec
-        for gi, box_i, m in zip(g, rational_box(faces, prec), mid):
-            step = mpi_sub(box_i, rational_interval(m, prec), prec)
-            out = mpi_add(out, mpi_mul(gi, step, prec), prec)
-        a, b2 = out[self.k], nat[0][self.k]
-        return (a if mpf_lt(a, b2) else b2) if self.k else (a if mpf_gt(a, b2) else b2)
-
-
-@lru_cache(maxsize=64)
-def _gradient_tapes(expr, variables):
-    if not _is_smooth(expr):
-        return None
-    tapes = tuple(compile_expression(sp.diff(expr, v), variables) for v in variables)
-    return None if any(t is None for t in tapes) else tapes
-
-
-def _negative_decider(expr, variables, V, c, prec):
-    """decide(box): True if rigorously expr < 0 on the box, or V > c on it."""
-    fb = _Bound(expr, variables, prec, upper=True)
-    vb = None if V is None else _Bound(V, variables, prec, upper=False)
-    if fb.tape is None or (vb is not None and vb.tape is None):
-        return None
-    c_hi = None if c is None else rational_interval(c, prec)[1]
-    above = lambda v: v is not None and mpf_gt(v, c_hi)
-    below = lambda u: u is not None and mpf_lt(u, fzero)
-
-    def decide(b):
-        if vb is not None and above(vb.natural(b)):
-            return True
-        if below(fb.natural(b)):
-            return True
-        return (vb is not None and above(vb.refined(b))) or below(fb.refined(b))
-    return decide
-
-
-def _above_decider(V, variables, c, prec):
-    """decide(box): True if rigorously V > c on the box."""
-    vb = _Bound(V, variables, prec, upper=False)
-    if vb.tape is None:
-        return None
-    c_hi = rational_interval(c, prec)[1]
-    above = lambda v: v is not None and mpf_gt(v, c_hi)
-    return lambda b: above(vb.natural(b)) or above(vb.refined(b))
-
-
-def _midpoint_refuter(variables, prec, fails, center=None):
-    """refute(box): the claim rigorously fails at the box midpoint (never the center)."""
-    def refute(b):
-        mid = tuple((lo + hi) / 2 for lo, hi in b)
-        return mid != center and fails(rational_box(tuple((m, m) for m in mid), prec))
-    return refute
-
-
-def _negative_refuter(expr, variables, V, c, center, prec):
-    ftape = compile_expression(expr, variables)
-    vtape = None if V is None else compile_expression(V, variables)
-    c_lo = None if c is None else rational_interval(c, prec)[0]
-
-    if ftape is None:
-        return None
-
-    def fails(ivs):  # expr(m) >= 0 and V(m) <= c, both proven
-        f = ftape.run(ivs, prec)
-        v = None if vtape is None else vtape.run(ivs, prec)
-        return f is not None and not mpf_lt(f[0], fzero) and (
-            vtape is None or (v is not None and not mpf_gt(v[1], c_lo)))
-    return _midpoint_refuter(variables, prec, fails, center)
-
-
-def _above_refuter(V, variables, c, prec):
-    vtape, c_lo = compile_expression(V, variables), rational_interval(c, prec)[0]
-    if vtape is None:
-        return None
-
-    def fails(ivs):  # V(m) <= c proven
-        v = vtape.run(ivs, prec)
-        return v is not None and not mpf_gt(v[1], c_lo)
-    return _midpoint_refuter(variables, prec, fails)
-
-
-# ------------------------------------------------------------------ local argument
-def _psd(m) -> bool:
-    """Exact LDL^T over Fractions: pivots >= 0, a zero pivot's column must be zero."""
-    a = [list(row) for row in m]
-    n = len(a)
-    if any(a[i][j] != a[j][i] for i in range(n) for j in range(n)):
-        return False
-    for k in range(n):
-        d = a[k][k]
-        if d < 0 or (d == 0 and any(a[i][k] != 0 for i in range(k + 1, n))):
-            return False
-        for i in range(k + 1, n):
-            if d:
-                f = a[i][k] / d
-                for j in range(k + 1, n):
-                    a[i][j] -= f * a[k][j]
-    return True
-
-
-def _shifted(hessian, mu):
-    n = len(hessian)
-    return [[-hessian[i][j] - (mu if i == j else 0) for j in range(n)] for i in range(n)]
-
-
-def _is_smooth(expr):
-    return all(isinstance(e, _SMOOTH) or e.is_Symbol or e.is_Rational or e.is_Float
-               or e is sp.pi or e is sp.E for e in sp.preorder_traversal(expr))
-
-
-@lru_cache(maxsize=64)
-def _derivatives(expr, variables):
-    """(expr with its first and second partials, the third partials)."""
-    n, lower, third = len(variables), [expr], []
-    for i in range(n):
-        di = sp.diff(expr, variables[i])
-        lower.append(di)
-        for j in range(i, n):
-            dij = sp.diff(di, variables[j])
-            lower.append(dij)
-            third += [sp.diff(dij, variables[k]) for k in range(j, n)]
-    return tuple(lower), tuple(third)
-
-
-def _exact_taylor(expr, variables, center):
-    """The exact Hessian at the center if value and gradient vanish there, else None."""
-    at = {v: sp.Rational(c.numerator, c.denominator) for v, c in zip(variables, center)}
-    exact = lambda e: sp.simplify(e.xreplace(at))
-    if exact(expr) != 0 or any(exact(sp.diff(expr, v)) != 0 for v in variables):
-        return None
-    rows = [[exact(sp.diff(expr, u, v)) for v in variables] for u in variables]
-    if not all(h.is_Rational for row in rows for h in row):
-        return None
-    return tuple(tuple(Fraction(int(h.p), int(h.q)) for h in row) for row in rows)
-
-
-def _third_bound(expr, variables, center, rho, prec):
-    """Rigorous M >= |third partials| on center + [-rho, rho]^n, or None (not smooth there)."""
-    lower, third = _derivatives(expr, variables)
-    ivs = rational_box(tuple((c - rho, c + rho) for c in center), prec)
-    m = Fraction(0)
-    for k, e in enumerate(lower + third):
-        tape = compile_expression(e, variables)
-        out = None if tape is None else tape.run(ivs, prec)
-        if out is None:
-            return None
-        if k >= len(lower):
-            m = max(m, abs(mpf_to_fraction(out[0])), abs(mpf_to_fraction(out[1])))
-    return m
-
-
-def _local_ok(r0, mu, m, n):
-    return (r0 * m) ** 2 * n ** 3 < 9 * mu ** 2
-
-
-def _dyadic_floor(x: float, bits=20) -> Fraction:
-    return Fraction(math.floor(x * 2 ** bits), 2 ** bits)
-
-
-def _choose_mu(hessian):
-    lam = float(np.linalg.eigvalsh(-np.array(hessian, dtype=float)).min())
-    for factor in (1 - 1e-6, 0.5, 0.25):
-        mu = Fraction(lam * factor).limit_denominator(10 ** 6)
-        if mu > 0 and _psd(_shifted(hessian, mu)):
-            return mu
-    return None
-
-
-@lru_cache(maxsize=64)
-def _local_argument(expr, variables, center, reach, prec):
-    """(LocalArgument, r0) with the largest r0 found by bisection on rho, or None."""
-    if not _is_smooth(expr):
-        return None
-    hessian = _exact_taylor(expr, variables, center)
-    mu = None if hessian is None else _choose_mu(hessian)
-    if mu is None:
-        return None
-    n = len(variables)
-    bound = lambda rho: _third_bound(expr, variables, center, rho, prec)
-    ok = lambda rho, m: m is not None and _local_ok(rho, mu, m, n)
-    best, lo, hi = None, Fraction(0), reach
-    m = bound(hi)
-    if ok(hi, m):
-        best = (hi, m)
-    else:
-        guess = hi / 2 if not m else _dyadic_floor(0.99 * 3 * mu / (m * n ** 1.5))
-        for _ in range(30):  # find some rho that works
-            if guess <= 0:
-                return None
-            mg = bound(min(guess, hi))
-            if ok(min(guess, hi), mg):
-                best, lo = (min(guess, hi), mg), min(guess, hi)
-                break
-            guess /= 2
-        if best is None:
-            return None
-        for _ in range(12):  # then bisect between lo (works) and hi (fails)
-            mid = _dyadic_floor(float(lo + hi) / 2)
-            if not lo < mid < hi:
-                break
-            mm = bound(mid)
-            best, lo, hi = ((mid, mm), mid, hi) if ok(mid, mm) else (best, lo, mid)
-    rho, m = best
-    return LocalArgument(hessian, mu, rho, m), rho
-
-
-def _check_local(cert):
-    la, r0, n = cert.local_bounds, cert.local_radius, len(cert.variables)
-    if la is None or cert.center is None or not 0 < r0 <= la.rho:
-        return "the local radius must satisfy 0 < r0 <= rho"
-    if not _is_smooth(cert.expr):
-        return "the expression is not in the smooth vocabulary of the local argument"
-    hessian = _exact_taylor(cert.expr, cert.variables, cert.center)
-    if hessian is None or hessian != la.hessian:
-        return "value, gradient or Hessian at the center differ from the certificate"
-    if not (la.mu > 0 and _psd(_shifted(hessian, la.mu))):
-        return "-H - mu*I is not PSD"
-    m = _third_bound(cert.expr, cert.variables, cert.center, la.rho, cert.prec)
-    if m is None or not _local_ok(r0, la.mu, m, n):
-        return f"(r0*M)^2 n^3 < 9 mu^2 fails (M = {m})"
-    return None
+from ._box_bounds import _above_decider, _above_refuter, _negative_decider, _negative_refuter
+from ._box_certificates import (
+    EnclosureCertificate,
+    NegativeOnBoxCertificate,
+    SublevelCertificate,
+    _box_json,
+)
+from ._interval import DEFAULT_PREC, sign_at, to_fraction
+from ._local_argument import _check_local, _local_argument
+
+__all__ = ["box_encloses_component", "certify_negative", "check_encloses", "check_negative",
+           "check_sublevel", "max_sublevel_interval"]
 
 
 # ---------------------------------------------------------------- public: certify / check
@@ -581,15 +130,6 @@ def check_negative(cert: NegativeOnBoxCertificate) -> tuple[bool, str]:
         if not decide(b):
             return False, f"leaf {_box_json(b)}: neither expr < 0 nor V > c"
     return True, f"accepted: {len(cert.leaves)} leaves, local radius {cert.local_radius}"
-
-
-def _face(root, axis, side):
-    v = root[axis][side]
-    return root[:axis] + ((v, v),) + root[axis + 1:]
-
-
-def _center_inside(center, box):
-    return all(lo < v < hi for v, (lo, hi) in zip(center, box))
 
 
 def box_encloses_component(V, c, center, box, *, variables=None, deadline=None,

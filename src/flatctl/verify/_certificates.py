@@ -30,7 +30,7 @@ import sympy as sp
 from ._facts import Sign, SignFact
 
 if TYPE_CHECKING:
-    from ._boxes import NegativeOnBoxCertificate
+    from ._box_certificates import NegativeOnBoxCertificate
     from ._gram import SOSCertificate
     from ._zero_sets import ZeroSet
 

@@ -194,7 +194,8 @@ def _by_sos(pb: Problem, budget: Budget) -> RegionEstimate:
 
 
 def _pd_note(pb: Problem) -> str:
-    from ._proofs import check_claim, positivity_claim
+    from ._claim_check import check_claim
+    from ._proofs import positivity_claim
     pd = check_claim(positivity_claim(pb), pb)
     if pd.established:
         return "V-dot < 0 on {V <= c} minus the equilibrium; V positive definite"

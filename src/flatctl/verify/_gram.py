@@ -14,7 +14,7 @@ its own polynomial arithmetic over :class:`fractions.Fraction` (dicts ``exponent
 coefficient``; sympy only converts the expressions to coefficient lists through
 ``sympy.Poly`` over the rationals), compares every coefficient exactly, and tests every
 Gram matrix by an exact LDL^T factorization. No floating point is used here, and nothing of
-the search code (:mod:`._sos`) is imported.
+the search code (:mod:`._sos` and its ``_sos_*`` modules) is imported.
 """
 
 from __future__ import annotations

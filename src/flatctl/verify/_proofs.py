@@ -1,10 +1,14 @@
-"""The claims of a verification: search for each certificate, then have it checked.
+"""The search side of a verification's claims: a certificate for each claim, or a
+counterexample, or an honest "unknown".
 
-Search side: term splits (several forms of the expression), definite quadratic forms,
-sums of squares (polynomial and rational expressions, S-procedure on the region),
+Owns the claims (:func:`equilibrium_claims`, :func:`positivity_claim`,
+:func:`vdot_sign_claim`, :func:`vdot_definite_claim`, :func:`lasalle_claim`) and the
+searches behind them: term splits (several forms of the expression), definite quadratic
+forms, sums of squares (polynomial and rational expressions, S-procedure on the region),
 interval branch and bound (bounded regions), exact zero sets, LaSalle, counterexamples.
-:func:`check_claim` hands each certificate to the independent checker and records its
-verdict; nothing is established that the checker did not accept.
+:func:`~flatctl.verify._claim_check.check_claim` then hands each certificate to the
+independent checker and records its verdict; nothing is established that the checker did
+not accept.
 """
 
 from __future__ import annotations
@@ -13,9 +17,8 @@ import dataclasses
 
 import sympy as sp
 
-from ..errors import InputError, ModelError
+from ..errors import ModelError
 from ..symbolic import as_sympy
-
 from ._certificates import (
     ByBox,
     ByGram,
@@ -28,42 +31,27 @@ from ._certificates import (
     TermSplit,
     ZeroPoint,
 )
-from ._checker import (
-    _ldl_pivots,
-    check_family,
-    check_identity,
-    check_lasalle,
-    check_quadratic,
-    check_term_split,
-    check_zero_set,
-    exact_zero,
-    time_derivative,
+from ._checker import _ldl_pivots, exact_zero
+from ._claim_domain import (
+    DEF,
+    LASALLE,
+    NOT_AS,
+    PD,
+    SIGN,
+    _in_domain,
+    _nonzero,
+    _sos_constraints,
+    value_at,
 )
-from ._facts import Sign, check_fact
-from ._lasalle import LaSalle, largest_invariant_set
+from ._facts import Sign
+from ._lasalle import largest_invariant_set
 from ._problem import Problem
-from ._refutation import Counterexample, exact_sign, search_positive
+from ._refutation import search_positive
 from ._sign_search import find_fact, find_fact_with_sign, group_by_symbols
 from ._zero_sets import ZeroSet, solve_zero_set
 
-__all__ = ["check_claim", "equilibrium_claims", "lasalle_claim", "positivity_claim",
-           "value_at", "vdot_definite_claim", "vdot_sign_claim"]
-
-PD, SIGN, DEF = "V positive definite", "V-dot <= 0", "V-dot < 0 away from the equilibrium"
-LASALLE, NOT_AS = "LaSalle: invariant set is the equilibrium", "not asymptotically stable"
-
-
-# ---------------------------------------------------------------- values at a point
-def value_at(expr: sp.Expr, point: dict) -> sp.Expr:
-    """``expr`` at ``point``, removable singularities (sin(x)/x, ...) at their limit."""
-    from ..symbolic import guard_removable
-    e = guard_removable(as_sympy(expr))
-    r = e.xreplace(point)
-    if not r.has(sp.nan, sp.zoo, sp.oo, -sp.oo):
-        return sp.simplify(r) if r.free_symbols or not r.is_Number else r
-    for s, v in point.items():
-        e = sp.limit(e, s, v) if e.subs(s, v).has(sp.nan, sp.zoo) else e.subs(s, v)
-    return sp.simplify(e)
+__all__ = ["equilibrium_claims", "lasalle_claim", "positivity_claim", "vdot_definite_claim",
+           "vdot_sign_claim"]
 
 
 def equilibrium_claims(pb: Problem) -> list[Claim]:
@@ -85,11 +73,6 @@ def equilibrium_claims(pb: Problem) -> list[Claim]:
     if not v_claim.holds and not _nonzero(v_eq, pb):
         v_claim = dataclasses.replace(v_claim, holds=None)
     return [eq_claim, v_claim]
-
-
-def _nonzero(v: sp.Expr, pb: Problem) -> bool:
-    fact = find_fact(v, pb.domain)
-    return fact is not None and fact.sign.strict
 
 
 # ---------------------------------------------------------------- term splits
@@ -164,32 +147,6 @@ def _zero_point(zs: ZeroSet, pb: Problem, expr: sp.Expr) -> ZeroPoint | None:
     return None
 
 
-def _in_domain(point: dict, pb: Problem) -> bool:
-    """The exact point lies in the claim's domain: bounds, constraints g >= 0 (and > 0),
-    and for a sublevel region the component around the equilibrium."""
-    from ._component import in_component
-    dom = pb.domain
-    for s, (lo, hi) in dom.bounds.items():
-        if s in point and not (bool(point[s] >= lo) and bool(point[s] <= hi)):
-            return False
-    full = {s: point.get(s, pb.eq[s]) for s in pb.states}
-    full.update({p: point.get(p, sp.Integer(1)) for p in pb.parameters})
-    full = {k: as_sympy(v).xreplace({p: full[p] for p in pb.parameters}) for k, v in
-            full.items()}
-    try:
-        if any(exact_sign(g, full) not in (0, 1) for g in dom.constraints):
-            return False
-        if any(exact_sign(g, full) != 1 for g in dom.strict):
-            return False
-    except InputError:  # a coordinate that is not an exact number
-        return False
-    if dom.component is not None:
-        V, c, eq = dom.component
-        return in_component(V.xreplace({p: full[p] for p in pb.parameters}), c, eq,
-                            {s: full[s] for s in pb.states})
-    return True
-
-
 # ---------------------------------------------------------------- quadratic forms
 def _quadratic(pb: Problem, expr: sp.Expr, want: Sign) -> QuadraticCertificate | None:
     """expr == (x - x_eq)^T Q (x - x_eq) with Q's LDL^T pivots of sign ``want``."""
@@ -217,13 +174,6 @@ def _quadratic(pb: Problem, expr: sp.Expr, want: Sign) -> QuadraticCertificate |
 
 
 # ---------------------------------------------------------------- sums of squares
-def _sos_constraints(pb: Problem, variables) -> list[sp.Expr]:
-    out = [g for g in (*pb.domain.constraints, *pb.domain.strict)
-           if g.is_polynomial(*variables)]
-    out += [s for s in variables if s.is_nonnegative]
-    return out
-
-
 def _gram(pb: Problem, expr: sp.Expr, negate: bool, *, margin, deadline) -> ByGram | None:
     """SOS of -expr (negate) or expr, after clearing a signed denominator."""
     try:
@@ -400,205 +350,3 @@ def lasalle_claim(pb: Problem, sign: Claim) -> Claim:
                  la.asymptotically_stable, la if la.asymptotically_stable else None,
                  method="LaSalle (exact)", note="; ".join(la.steps[-3:]),
                  extra={"source": sign.certificate, "lasalle": la})
-
-
-# ---------------------------------------------------------------- checking
-def check_claim(claim: Claim, pb: Problem) -> Claim:
-    """The claim with the independent checker's verdict on its certificate."""
-    try:
-        ok, why = _check(claim, pb)
-        if ok and pb.enclosure is not None and claim.holds:
-            from ._boxes import check_encloses
-            enc_ok, enc_why = check_encloses(pb.enclosure)
-            if not enc_ok or sp.simplify(pb.enclosure.V - pb.V) != 0:
-                ok, why = False, f"the box around the sublevel component: {enc_why}"
-    except (TypeError, ValueError, AttributeError, NotImplementedError, RecursionError) as exc:
-        ok, why = False, f"the checker could not decide ({type(exc).__name__})"
-    note = claim.note if ok else (claim.note + "; " if claim.note else "") + f"not accepted: {why}"
-    return dataclasses.replace(claim, accepted=ok, note=note)
-
-
-def _claimed_expr(claim: Claim, pb: Problem) -> sp.Expr:
-    if claim.name == PD:
-        return pb.V
-    return time_derivative(pb.V, pb.states, pb.field_raw)   # recomputed here
-
-
-def _check(claim: Claim, pb: Problem) -> tuple[bool, str]:
-    cert = claim.certificate
-    if cert is None:
-        return False, "no certificate"
-    if isinstance(cert, Identity):
-        return _check_identity_claim(claim, cert, pb)
-    if isinstance(cert, ByTerms):
-        return _check_by_terms(claim, cert, pb)
-    if isinstance(cert, QuadraticCertificate):
-        want = Sign.POSITIVE if claim.name == PD else Sign.NEGATIVE
-        return check_quadratic(cert, pb.domain, _claimed_expr(claim, pb), want)
-    if isinstance(cert, ByGram):
-        return _check_gram(claim, cert, pb)
-    if isinstance(cert, ByBox):
-        return _check_box(claim, cert, pb)
-    if isinstance(cert, Counterexample):
-        return _check_counterexample(claim, cert, pb)
-    if isinstance(cert, ZeroPoint):
-        return _check_zero_point(claim, cert, pb)
-    if isinstance(cert, ByZeroSet):
-        return _check_by_zero_set(cert, pb)
-    if isinstance(cert, LaSalle):
-        eqs, why = _equations_from(claim.extra.get("source"), pb)
-        if eqs is None:
-            return False, why
-        ok, why = _field_matches(pb)
-        return check_lasalle(cert, pb.field, pb.states, pb.eq, eqs) if ok else (False, why)
-    if isinstance(cert, InvariantFamily):
-        ok, why = _field_matches(pb)
-        vdot = time_derivative(pb.V, pb.states, pb.field_raw)
-        return check_family(cert, vdot, pb.field, pb.states, pb.eq) if ok else (False, why)
-    return False, f"unknown certificate {type(cert).__name__}"
-
-
-def _check_identity_claim(claim, cert: Identity, pb) -> tuple[bool, str]:
-    if claim.name == "equilibrium":
-        values = [value_at(f, pb.eq) for f in pb.field_raw]
-        if claim.holds:
-            return all(exact_zero(v) for v in values), "f(x_eq) = 0 exactly"
-        return any(_nonzero(v, pb) for v in values), "f(x_eq) != 0"
-    if claim.name == "V(eq) = 0":
-        v = value_at(pb.V, pb.eq)
-        return (exact_zero(v), "V(x_eq) = 0") if claim.holds else (_nonzero(v, pb),
-                                                                   "V(x_eq) != 0")
-    if claim.name == SIGN:
-        return check_identity(Identity(_claimed_expr(claim, pb), 0))
-    return False, "an identity does not certify this claim"
-
-
-def _check_by_terms(claim, cert: ByTerms, pb) -> tuple[bool, str]:
-    want = Sign.NONNEGATIVE if claim.name == PD else Sign.NONPOSITIVE
-    split = cert.split
-    if split.sign != want:
-        return False, "the terms have the wrong sign"
-    ok, why = check_term_split(split, pb.domain, _claimed_expr(claim, pb))
-    if not ok:
-        return False, why
-    if claim.name == SIGN:
-        return True, "V-dot <= 0 term by term"
-    if cert.zero_set is None:
-        return False, "no zero set"
-    return _only_eq_zero_set(cert.zero_set, split.terms, pb)
-
-
-def _only_eq_zero_set(zs, equations, pb) -> tuple[bool, str]:
-    valid, complete, why = check_zero_set(zs, equations)
-    if not (valid and complete):
-        return False, f"zero set: {why if not valid else 'incomplete'}"
-    if zs.radius != sp.oo and pb.region.is_global:
-        return False, "the zero set is complete only near the equilibrium"
-    if not zs.branches or any(b.free or not b.contains(pb.eq) for b in zs.branches):
-        return False, "the zero set is not the equilibrium alone"
-    return True, "the terms vanish together only at the equilibrium"
-
-
-def _equations_from(source, pb) -> tuple[tuple | None, str]:
-    """Re-check the V-dot <= 0 certificate ``source`` and derive from it (here) the
-    equations whose common zeros are {V-dot = 0}."""
-    if source is None:
-        return None, "no V-dot certificate"
-    ok, why = _check(Claim(SIGN, "", True, source), pb)
-    if not ok:
-        return None, f"V-dot certificate: {why}"
-    if isinstance(source, Identity):
-        return (), ""
-    if isinstance(source, ByTerms):
-        return source.split.terms, ""
-    if isinstance(source, ByGram) and source.sos.margin == 0 and len(source.sos.blocks) == 1:
-        from ._gram import zero_generators
-        return tuple(zero_generators(source.sos)), ""
-    return None, "this V-dot certificate does not give its zero set"
-
-
-def _check_by_zero_set(cert: ByZeroSet, pb) -> tuple[bool, str]:
-    eqs, why = _equations_from(cert.source, pb)
-    if eqs is None:
-        return False, why
-    return _only_eq_zero_set(cert.zero_set, eqs, pb)
-
-
-def _field_matches(pb) -> tuple[bool, str]:
-    """The guarded closed loop used by LaSalle equals the derived one where that is
-    defined (sinc(u) stands for sin(u)/u, its continuous extension at u = 0)."""
-    for guarded, raw in zip(pb.field, pb.field_raw):
-        plain = guarded.replace(sp.sinc, lambda u: sp.sin(u) / u)
-        if not exact_zero(plain - raw):
-            return False, "the simplified closed loop is not the derived one"
-    return True, ""
-
-
-def _check_gram(claim, cert: ByGram, pb) -> tuple[bool, str]:
-    from ._gram import check_sos
-    ok, why = check_sos(cert.sos)
-    if not ok:
-        return False, why
-    expr = _claimed_expr(claim, pb)
-    if not exact_zero(expr - cert.numerator / cert.denominator):
-        return False, "the numerator/denominator is not the claimed expression"
-    if cert.denominator != 1 and (cert.denominator_fact is None or not check_fact(
-            cert.denominator_fact, pb.domain) or cert.denominator_fact.expr !=
-            cert.denominator or not cert.denominator_fact.sign.strict):
-        return False, "the denominator's sign is not shown"
-    sign = -1 if cert.negated else 1
-    if cert.denominator_fact is not None and cert.denominator_fact.sign == Sign.NEGATIVE:
-        sign = -sign
-    want = -1 if claim.name in (SIGN, DEF) else 1
-    if sign != want or not exact_zero(cert.sos.target - (sign * cert.numerator if sign == 1
-                                                         else -cert.numerator)):
-        return False, "the sum of squares is not of the claimed sign"
-    allowed = _sos_constraints(pb, cert.sos.variables)
-    for block in cert.sos.blocks:
-        if block.multiplier != 1 and not any(exact_zero(block.multiplier - g) for g in allowed):
-            return False, f"the multiplier {block.multiplier} is not a domain constraint"
-    if claim.name in (PD, DEF) and not cert.sos.margin > 0:
-        return False, "a strict claim needs a positive margin"
-    return True, "exact Gram matrices, identity and multipliers checked"
-
-
-def _check_box(claim, cert: ByBox, pb) -> tuple[bool, str]:
-    from ._boxes import check_negative
-    ok, why = check_negative(cert.box)
-    if not ok:
-        return False, why
-    expr = _claimed_expr(claim, pb)
-    target = -expr if cert.negated else expr
-    if cert.negated != (claim.name == PD) or not exact_zero(cert.box.expr - target):
-        return False, "the box certificate is not of the claimed expression"
-    box = pb.domain.box(pb.states)
-    covered = dict(zip(cert.box.variables, cert.box.box))
-    for s, (lo, hi) in box.items():
-        blo, bhi = covered[s]
-        if not (bool(as_sympy(blo) <= lo) and bool(as_sympy(bhi) >= hi)):
-            return False, "the certified box does not cover the region"
-    return True, "interval branch and bound re-checked"
-
-
-def _check_counterexample(claim, cex: Counterexample, pb) -> tuple[bool, str]:
-    point = dict(cex.point)
-    expr = _claimed_expr(claim, pb)
-    target = -expr if cex.quantity == "V" else expr
-    if set(point) != set(pb.states) | set(pb.parameters) or not _in_domain(point, pb):
-        return False, "the point is not in the domain"
-    if all(exact_zero(point[s] - pb.eq[s]) for s in pb.states):
-        return False, "the point is the equilibrium"
-    return exact_sign(target, point) == 1, "exact sign at the point"
-
-
-def _check_zero_point(claim, zp: ZeroPoint, pb) -> tuple[bool, str]:
-    point = dict(zp.point)
-    expr = _claimed_expr(claim, pb)
-    if not point:  # a V that does not depend on the states
-        return not (expr.free_symbols & set(pb.states)), "V does not depend on the states"
-    if all(exact_zero(point.get(s, pb.eq[s]) - pb.eq[s]) for s in pb.states):
-        return False, "the point is the equilibrium"
-    full = {s: point.get(s, pb.eq[s]) for s in pb.states}
-    full.update({p: point.get(p, sp.Integer(1)) for p in pb.parameters})
-    return exact_zero(value_at(expr, full)) and _in_domain(full, pb), "zero there exactly"
-

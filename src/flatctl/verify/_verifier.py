@@ -37,9 +37,9 @@ from ._budget import DEFAULT_TIMEOUT, Budget
 from ._certificates import Claim, ZeroPoint
 from ._lasalle import LaSalle
 from ._problem import Problem, prepare
+from ._claim_check import check_claim
+from ._claim_domain import value_at
 from ._proofs import (
-    check_claim,
-    value_at,
     equilibrium_claims,
     lasalle_claim,
     positivity_claim,
