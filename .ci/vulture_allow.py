@@ -11,3 +11,8 @@ _.nargs  # sympy: the arity of a Function subclass
 argindex  # sympy's fdiff(self, argindex) signature
 signum  # signal handler signature (signum, frame)
 frame  # signal handler signature (signum, frame)
+_.diagnostic  # FeedbackLaw/PredictiveLaw.diagnostic(name): public, shown in the docstring example
+_.cost_to_go  # LQRTracker.cost_to_go: a documented attribute (the Riccati P along the reference)
+_._unresolved  # verify._checker: rules dispatched by name ("_" + step.rule)
+_._identity  # verify._checker: rules dispatched by name
+_._trig_zero  # verify._checker: rules dispatched by name

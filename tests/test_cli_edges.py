@@ -5,6 +5,7 @@ gain vocabulary."""
 import argparse
 import json
 import math
+import os
 import signal
 import subprocess
 import sys
@@ -179,22 +180,23 @@ def test_ctrl_c_during_a_monte_carlo_prints_the_runs_finished():
     proc = subprocess.Popen([sys.executable, "-m", "flatctl", "simulate", "pose",
                              "--monte-carlo", "1000000", "--seed", "1", "--json",
                              "--progress"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, bufsize=0)
     try:
-        seen = ""
-        while "monte carlo" not in seen:
-            char = proc.stderr.read(1)
-            assert char, f"the run ended before any progress: {seen!r}"
-            seen += char
+        seen = b""
+        while b"monte carlo" not in seen:      # unbuffered: communicate() reads the rest
+            byte = os.read(proc.stderr.fileno(), 1)
+            assert byte, f"the run ended before any progress: {seen!r}"
+            seen += byte
         proc.send_signal(signal.SIGINT)
         out, rest = proc.communicate(timeout=600)     # a hang guard only
     finally:
         proc.kill()
-    err = seen + rest
+    err = (seen + rest).decode()
     assert proc.returncode == 130, err
     data = json.loads(out)
     assert data["interrupted"] is True and data["requested"] == 1_000_000
     assert 0 < data["runs"] < 1_000_000 and data["converged_fraction"] == 1.0
+    # the last line is the interruption's own, after the progress line it ended
     last = err.strip().splitlines()[-1]
     assert last.startswith("flatctl simulate: interrupted (Ctrl-C) "
                            f"after {data['runs']} of 1000000")

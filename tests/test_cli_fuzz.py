@@ -11,8 +11,9 @@ fuzzed without touching this file. Values are drawn from a pool per kind of opti
 (a horizon, a number of starts) stay small so that one example takes seconds, and each
 example runs under a hang guard that fails the test naming the command line.
 
-A CI profile of ``CI_EXAMPLES`` (every subcommand) runs by default; ``THOROUGH_EXAMPLES``
-more (every subcommand but the demo, whose run takes 5-10 s) are marked slow.
+A fixed budget of ``CI_EXAMPLES`` (every subcommand but the demo) runs by default; the
+thorough tier (``-m thorough``, fresh seeds in CI) runs ``THOROUGH_EXAMPLES`` of them and
+``DEMO_EXAMPLES`` of the demo, whose run takes 5-10 s (its plain run is an e2e test).
 """
 
 from __future__ import annotations
@@ -33,8 +34,9 @@ from flatctl.cli import build_parser, main
 
 from _support import EXAMPLES, break_command
 
-CI_EXAMPLES = 20
+CI_EXAMPLES = 30
 THOROUGH_EXAMPLES = 440
+DEMO_EXAMPLES = 12
 HANG_GUARD_S = 120
 DOCUMENTED = {0, 1, 2, 3}
 
@@ -98,10 +100,10 @@ def _pool(action: argparse.Action, bad: bool) -> list[str]:
 
 
 @st.composite
-def command_lines(draw, skip: tuple[str, ...] = ()) -> list[str]:
-    """A subcommand (any but ``skip``) with some of its options: at most ``hostile`` of
-    the values bad."""
-    name = draw(st.sampled_from(sorted(set(COMMANDS) - set(skip))))
+def command_lines(draw, skip: tuple[str, ...] = (), only: tuple[str, ...] = ()) -> list[str]:
+    """A subcommand (any of ``only``, else any but ``skip``) with some of its options: at
+    most ``hostile`` of the values bad."""
+    name = draw(st.sampled_from(sorted(only or set(COMMANDS) - set(skip))))
     hostile = draw(st.sampled_from([0, 0, 1, 1, 2]))
     groups: list[list[str]] = []           # the target, each flag with its value
     actions = [a for a in COMMANDS[name]._actions if not isinstance(a, argparse._HelpAction)]
@@ -176,16 +178,22 @@ FUZZ = settings(max_examples=CI_EXAMPLES, deadline=None, database=None,
 
 
 @FUZZ
-@given(command_lines())
+@given(command_lines(skip=("demo",)))
 def test_fuzzed_command_lines_end_in_a_documented_status(tmp_path_factory, argv):
     _check(argv, tmp_path_factory)
 
 
-# the demo (5-10 s a run, five options) is fuzzed by the CI profile only
 @pytest.mark.thorough
 @settings(FUZZ, max_examples=THOROUGH_EXAMPLES)
 @given(command_lines(skip=("demo",)))
 def test_fuzzed_command_lines_thoroughly(tmp_path_factory, argv):
+    _check(argv, tmp_path_factory)
+
+
+@pytest.mark.thorough
+@settings(FUZZ, max_examples=DEMO_EXAMPLES)
+@given(command_lines(only=("demo",)))
+def test_fuzzed_demo_command_lines(tmp_path_factory, argv):
     _check(argv, tmp_path_factory)
 
 

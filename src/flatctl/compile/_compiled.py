@@ -213,7 +213,7 @@ class _Compiled:
         law = self._law
         nm = len(law.memory)
         self._nx, self._nr, self._nu = len(law.states), len(law.reference), len(law.exprs)
-        self._xshape, self._rshape = (self._nx,), (self._nr,)
+        self._rshape = (self._nr,)
         self._fast, self._phase = fast, 0
         self._adopt(_Buffers(self, (np.zeros(nm), np.zeros(nm))))
 

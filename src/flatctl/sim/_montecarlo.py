@@ -199,6 +199,7 @@ def _monte_carlo_runs(plan, x0s, rng, kept, progress):
     Ctrl-C stops between runs: fewer runs are done than asked for."""
     X = np.empty((plan.n + 1, plan.sys.nstates))
     finals, sim, bar, done = np.empty_like(x0s), 0.0, None, 0
+    drawing = False     # True while the bar is being made (a Ctrl-C may land there)
     try:
         for i, x0 in enumerate(x0s):
             started = time.perf_counter()
@@ -210,7 +211,9 @@ def _monte_carlo_runs(plan, x0s, rng, kept, progress):
                 kept[0][i], kept[1][i] = X.T, U.T
             done = i + 1
             if i == 0:
+                drawing = True
                 bar = _progress_bar(progress, x0s.shape[0], time.perf_counter() - started)
+                drawing = False
             elif bar is not None:
                 bar.update(1)
     except KeyboardInterrupt:
@@ -218,4 +221,6 @@ def _monte_carlo_runs(plan, x0s, rng, kept, progress):
     finally:
         if bar is not None:
             bar.close()
+        elif drawing:       # interrupted while the bar drew itself: end its line
+            print(file=sys.stderr, flush=True)
     return finals, sim, done

@@ -125,10 +125,6 @@ class LyapunovResult:
                    ("equilibrium", "V(eq) = 0", "V positive definite", "V-dot <= 0"))
 
     @property
-    def stable(self) -> bool:
-        return self.proven
-
-    @property
     def asymptotically_stable(self) -> bool | None:
         """True: shown. False: shown not to be (an invariant family through the
         equilibrium). None: not shown either way -- a refuted candidate V says nothing about
