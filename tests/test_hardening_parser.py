@@ -8,8 +8,9 @@ Three layers:
   (and the message names the input that hung);
 - hypothesis fuzzing of the expression parser and of model files: a CI profile of
   ``CI_EXAMPLES`` examples per test that runs by default, and a thorough profile of
-  ``THOROUGH_EXAMPLES`` marked ``thorough`` (its own CI step, fresh seeds); every example must end within ``DEADLINE_MS``
-  in an expression or a ModelError -- any other exception fails the test;
+  ``THOROUGH_EXAMPLES`` marked ``thorough`` (its own CI step, fresh seeds); every example
+  must end within ``DEADLINE_MS`` in an expression or a ModelError -- any other exception
+  fails the test;
 - the 20 000-state model file that took > 10 s when loading was quadratic, loaded under a
   generous hang guard (the measurement is ``benchmarks/bench_modelfile.py``).
 """

@@ -23,7 +23,6 @@ import json
 import os
 from pathlib import Path
 
-from .._files import write_files
 from .._version import __version__
 from . import _templates as ct
 from ._sidecar import sidecars_in, targets
