@@ -74,20 +74,20 @@ CASES: dict[str, tuple[str, str, str]] = {
         "constructed (domain trap; cf. Khalil Sec. 4.1 -- Lyapunov's theorem needs a "
         "neighbourhood of the equilibrium)",
         "NOT stable: y >= 0 is not forward invariant, solutions from (eps, 0) reach y = -oo "
-        "in finite time", "FALSE PROOF: proven, asymptotically stable"),
+        "in finite time", "correct: unknown, the flow leaves the declared set (a checked point)"),
     "test_domain_trap_y_nonnegative_is_not_invariant[nonnegative-state]": (
         "same, y declared a nonnegative state of the System", "NOT stable",
-        "FALSE PROOF: proven, asymptotically stable"),
+        "correct: unknown, the flow leaves the declared set (a checked point)"),
     "test_domain_trap_y_nonnegative_is_not_invariant[nonnegative-assumption]": (
         "same, assumptions={'y': 'nonnegative'}", "NOT stable",
-        "FALSE PROOF: proven, asymptotically stable"),
+        "correct: unknown, the flow leaves the declared set (a checked point)"),
     "test_domain_trap_y_nonnegative_is_not_invariant[box-region]": (
         "same, Region.box with 0 <= y <= 1", "NOT stable",
-        "FALSE PROOF: proven, asymptotically stable"),
+        "correct: unknown, the flow leaves the declared set (a checked point)"),
     "test_saddle_with_a_quadrant_domain_is_not_stable": (
         "constructed (linear saddle; Khalil Theorem 4.7, instability by linearization)",
         "NOT stable: eigenvalue +1, (0, -eps) leaves the quadrant",
-        "FALSE PROOF: proven, asymptotically stable"),
+        "correct: unknown, the flow leaves the declared set (a checked point)"),
     "test_compartmental_orthant_linear_V": (
         "constructed mass-action instance of HCH (V = 1^T x on the orthant)",
         "asymptotically stable on the invariant orthant; V = x + y globally refuted",
@@ -429,11 +429,6 @@ def rk4(f, state, dt, steps, stop):
 
 
 # ================================================================ (a, b) domain traps
-_TRAP_FIX = ("the declared set y >= 0 is not forward invariant (y' = -x^2 < 0 on y = 0) and "
-             "the equilibrium is on its boundary; needs a forward-invariance check of the "
-             "domain (or a neighbourhood of the equilibrium)")
-
-
 def _trap():
     # x' = -x, y' = -x^2 - y^2 with V = x^2 + y: on y >= 0, V >= 0 with V = 0 only at 0, and
     # V-dot = -3 x^2 - y^2 < 0 off 0 -- every hypothesis "on the domain" holds.
@@ -460,15 +455,8 @@ def _trap():
     return f, V
 
 
-@pytest.mark.parametrize("how", [
-    pytest.param("domain", marks=false_proof_today(_TRAP_FIX)),
-    pytest.param("nonnegative-state", marks=false_proof_today(
-        "y declared nonnegative but the dynamics leave y >= 0; " + _TRAP_FIX)),
-    pytest.param("nonnegative-assumption", marks=false_proof_today(
-        "assumptions={'y': 'nonnegative'}; " + _TRAP_FIX)),
-    pytest.param("box-region", marks=false_proof_today(
-        "a box region with the equilibrium on its face y = 0; " + _TRAP_FIX)),
-])
+@pytest.mark.parametrize("how", ["domain", "nonnegative-state", "nonnegative-assumption",
+                                 "box-region"])
 def test_domain_trap_y_nonnegative_is_not_invariant(how):
     # Constructed trap (Khalil Sec. 4.1: Theorem 4.1 asks for V on a neighbourhood D of the
     # equilibrium; a set with the equilibrium on its boundary is not one).
@@ -487,10 +475,13 @@ def test_domain_trap_y_nonnegative_is_not_invariant(how):
     # V > 0 and V-dot <= 0 do hold on the set: refuting them would be wrong too.
     if res.V_positive_definite is False or res.claim("V-dot <= 0").established is False:
         raise WrongAnswer("refuted a claim that holds on the declared set")
+    # the reason is named and checked: a point of the face y = 0 where y' < 0
+    assert res.status == "unknown" and res.invariant_set_shown is False
+    leaving = res.claim("the declared set is forward invariant").certificate.leaving[1]
+    point = {str(s): v for s, v in leaving}
+    assert point["y"] == 0 and f[1].xreplace({x: point["x"], y: 0}) < 0
 
 
-@false_proof_today("the quadrant x >= 0, y <= 0 is not forward invariant (x' = y < 0 on "
-                   "x = 0); needs a forward-invariance check of the domain")
 def test_saddle_with_a_quadrant_domain_is_not_stable():
     # Constructed: x' = y, y' = x (a saddle, eigenvalues +-1: unstable by Khalil Thm 4.7),
     # V = x - y on the quadrant x >= 0, y <= 0: V >= 0 (= 0 only at 0), V-dot = y - x <= 0.
@@ -507,6 +498,7 @@ def test_saddle_with_a_quadrant_domain_is_not_stable():
     res = verify(system("saddle-quadrant", (x, y), f), V, domain=[x >= 0, y <= 0])
     assert not res.proven
     assert res.asymptotically_stable is not True
+    assert res.status == "unknown" and res.invariant_set_shown is False
 
 
 def _compartmental():

@@ -18,6 +18,7 @@ from ._demo import DemoReport, course_reference, run_demo
 from ._laws import LAWS, LawSpec
 from ._main import (
     EXIT_BAD_INPUT,
+    EXIT_INTERNAL,
     EXIT_INTERRUPTED,
     EXIT_OK,
     EXIT_REFUTED,
@@ -29,6 +30,7 @@ from ._plan import plan_json, plan_report
 
 __all__ = [
     "EXIT_BAD_INPUT",
+    "EXIT_INTERNAL",
     "EXIT_INTERRUPTED",
     "EXIT_OK",
     "EXIT_REFUTED",

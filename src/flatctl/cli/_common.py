@@ -9,14 +9,18 @@ from pathlib import Path
 
 from ..errors import InputError
 
-__all__ = ["EXIT_BAD_INPUT", "EXIT_OK", "EXIT_REFUTED", "EXIT_UNKNOWN", "OFF", "UsageError",
-           "emit", "json_default", "load_system_arg", "parse_floats", "parse_limit",
+__all__ = ["EXIT_BAD_INPUT", "EXIT_INTERNAL", "EXIT_OK", "EXIT_REFUTED", "EXIT_UNKNOWN", "OFF",
+           "UsageError", "emit", "json_default", "load_system_arg", "parse_floats", "parse_limit",
            "parse_params", "parse_range"]
 
 #: The word that turns a limit option off (``--v-max off``).
 OFF = "off"
 
-EXIT_OK, EXIT_REFUTED, EXIT_BAD_INPUT, EXIT_UNKNOWN = 0, 1, 2, 3
+#: Exit statuses: each means one thing. 0 done / proven; 1 refuted (a checked
+#: counterexample), a plan that failed, generated C that failed its check, a run whose
+#: controller failed (see each command); 2 bad input; 3 unknown (what was not shown is
+#: named); 4 an internal error of flatctl (a defect: never an answer); 130 Ctrl-C.
+EXIT_OK, EXIT_REFUTED, EXIT_BAD_INPUT, EXIT_UNKNOWN, EXIT_INTERNAL = 0, 1, 2, 3, 4
 
 
 class UsageError(InputError):

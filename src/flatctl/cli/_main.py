@@ -5,7 +5,8 @@ Subcommands map onto the pipeline: ``verify`` (Lyapunov, 3.9-3.11), ``flatness``
 threads or Dask), ``codegen`` (C) and ``demo``. Every command prints a report a person can
 read, or with ``--json`` one JSON object on stdout; warnings go to stderr. Exit status: 0
 success/proven, 1 refuted, solve failed or C check failed, 2 bad input (one line on stderr,
-no traceback), 3 unknown, 130 interrupted (Ctrl-C).
+no traceback), 3 unknown, 4 internal error (a defect of flatctl, never an answer), 130
+interrupted (Ctrl-C).
 
 Heavy modules are imported inside the command that needs them, so ``flatctl verify``
 does not pay for CasADi or python-control.
@@ -22,6 +23,7 @@ from .._version import __version__
 from ..errors import FlatctlError
 from ._common import (
     EXIT_BAD_INPUT,
+    EXIT_INTERNAL,
     EXIT_OK,
     EXIT_REFUTED,
     EXIT_UNKNOWN,
@@ -32,8 +34,8 @@ from ._common import load_system_arg as _load_system_arg
 from ._edges import EXIT_INTERRUPTED, HelpFormatter, cli_spelling, os_error_message
 from ._params import fixed_system, resolve_params
 
-__all__ = ["EXIT_BAD_INPUT", "EXIT_INTERRUPTED", "EXIT_OK", "EXIT_REFUTED", "EXIT_UNKNOWN",
-           "build_parser", "main"]
+__all__ = ["EXIT_BAD_INPUT", "EXIT_INTERNAL", "EXIT_INTERRUPTED", "EXIT_OK", "EXIT_REFUTED",
+           "EXIT_UNKNOWN", "build_parser", "main"]
 
 
 # ---------------------------------------------------------------- flatness, gains
@@ -157,7 +159,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="flatctl", formatter_class=HelpFormatter,
         description="Derive, prove, plan, compile and generate C for robot feedback "
         "controllers. Every command takes --json; exit status 0 success, 1 refuted or "
-        "failed, 2 bad input, 3 unknown, 130 interrupted.")
+        "failed, 2 bad input, 3 unknown, 4 internal error, 130 interrupted.")
     parser.add_argument("--version", action="version", version=f"flatctl {__version__}",
                         help="print the version and exit")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -239,14 +241,17 @@ def _run(parser, args) -> int:
     except ValueError as exc:  # a library's bad-value error that slipped through
         _error(parser, args.command, str(exc))
         return EXIT_BAD_INPUT
-    except Exception as exc:  # a defect of flatctl's: one line, the traceback on request
+    except (KeyboardInterrupt, SystemExit):
+        raise
+    except BaseException as exc:  # a defect of flatctl's (or a library's panic, which is a
+        # BaseException): one line and its own status, the traceback on request
         if os.environ.get("FLATCTL_DEBUG"):
             raise
         first = (str(exc).strip().splitlines() or [""])[0][:300]
         print(f"flatctl {args.command}: internal error: {type(exc).__name__}: {first} -- "
-              "a defect of flatctl; please report it with this command line "
-              "(FLATCTL_DEBUG=1 shows the traceback).", file=sys.stderr)
-        return EXIT_REFUTED
+              "a defect of flatctl, not an answer (exit 4); please report it with this "
+              "command line (FLATCTL_DEBUG=1 shows the traceback).", file=sys.stderr)
+        return EXIT_INTERNAL
 
 
 def _status_for(exc: Exception) -> int:

@@ -18,7 +18,7 @@ from collections.abc import Iterator
 
 from ..errors import ModelError
 
-__all__ = ["DEFAULT_TIMEOUT", "Budget", "OutOfTime"]
+__all__ = ["DEFAULT_TIMEOUT", "Budget", "OutOfTime", "attempt"]
 
 #: Seconds a verification may take by default (``timeout=`` / ``--timeout``).
 DEFAULT_TIMEOUT = 20.0
@@ -82,6 +82,32 @@ class _Skip(Exception):
     """A step left because the budget is exhausted (handled by :meth:`Budget.run`)."""
 
 
+#: What is never a method's failure: the budget's own signals and the user's.
+_CONTROL = (OutOfTime, _Skip, KeyboardInterrupt, SystemExit, GeneratorExit)
+
+
+def attempt(method: str, fn, *args, failures: list | None = None, **kwargs):
+    """``fn(*args, **kwargs)``, or None when a numerical back end fails inside it.
+
+    A method of proof (a sum of squares, an interval box, a quadratic form, a sampling
+    search) gives up when its back end fails -- a solver's panic (Clarabel's
+    ``PanicException`` derives from ``BaseException``), ``numpy.linalg.LinAlgError``, a
+    sympy error -- and the caller goes on with the other methods: a crash is never an
+    answer. The failure is appended to ``failures`` (it becomes an "unknown" step). The
+    budget's ``OutOfTime``, Ctrl-C and exit pass through.
+    """
+    try:
+        return fn(*args, **kwargs)
+    except _CONTROL:
+        raise
+    except BaseException as exc:  # a back end's failure of any kind
+        if failures is not None:
+            first = (str(exc).strip().splitlines() or [""])[0][:120]
+            failures.append(f"{method} gave up: {type(exc).__name__}"
+                            + (f" ({first})" if first else ""))
+        return None
+
+
 class _Alarm:
     """SIGALRM after ``seconds`` in the main thread (POSIX); a no-op elsewhere."""
 
@@ -101,8 +127,16 @@ class _Alarm:
 
     def __exit__(self, *exc):
         if self.active:
-            signal.setitimer(signal.ITIMER_REAL, 0)
-            signal.signal(signal.SIGALRM, self.previous or signal.SIG_DFL)  # type: ignore[arg-type]
+            # the alarm may fire while it is being disarmed (its handler re-arms it): then
+            # disarm again, so that no OutOfTime is ever raised outside a step
+            while True:
+                try:
+                    signal.setitimer(signal.ITIMER_REAL, 0)
+                    signal.signal(signal.SIGALRM,
+                                  self.previous or signal.SIG_DFL)  # type: ignore[arg-type]
+                    break
+                except OutOfTime:
+                    continue
         return False
 
 

@@ -40,8 +40,19 @@ from ._checker import (
     exact_zero,
     time_derivative,
 )
-from ._claim_domain import DEF, PD, SIGN, _in_domain, _nonzero, _sos_constraints, value_at
+from ._claim_domain import (
+    DEF,
+    INV,
+    PD,
+    SIGN,
+    _in_domain,
+    _sos_constraints,
+    boundary_constraints,
+    face_domain,
+    value_at,
+)
 from ._facts import Sign, check_fact
+from ._invariance import ByInvariance, solve_face
 from ._lasalle import LaSalle
 from ._problem import Problem
 from ._refutation import Counterexample, exact_sign
@@ -97,6 +108,8 @@ def _check(claim: Claim, pb: Problem) -> tuple[bool, str]:
             return False, why
         ok, why = _field_matches(pb)
         return check_lasalle(cert, pb.field, pb.states, pb.eq, eqs) if ok else (False, why)
+    if isinstance(cert, ByInvariance):
+        return _check_invariance(claim, cert, pb)
     if isinstance(cert, InvariantFamily):
         ok, why = _field_matches(pb)
         vdot = time_derivative(pb.V, pb.states, pb.field_raw)
@@ -109,14 +122,25 @@ def _check_identity_claim(claim, cert: Identity, pb) -> tuple[bool, str]:
         values = [value_at(f, pb.eq) for f in pb.field_raw]
         if claim.holds:
             return all(exact_zero(v) for v in values), "f(x_eq) = 0 exactly"
-        return any(_nonzero(v, pb) for v in values), "f(x_eq) != 0"
+        return any(_shown_nonzero(v, claim.extra.get("facts", ()), pb) for v in values), \
+            "f(x_eq) != 0"
     if claim.name == "V(eq) = 0":
         v = value_at(pb.V, pb.eq)
-        return (exact_zero(v), "V(x_eq) = 0") if claim.holds else (_nonzero(v, pb),
-                                                                   "V(x_eq) != 0")
+        if claim.holds:
+            return exact_zero(v), "V(x_eq) = 0"
+        return _shown_nonzero(v, claim.extra.get("facts", ()), pb), "V(x_eq) != 0"
     if claim.name == SIGN:
         return check_identity(Identity(_claimed_expr(claim, pb), 0))
     return False, "an identity does not certify this claim"
+
+
+def _shown_nonzero(v: sp.Expr, facts, pb) -> bool:
+    """``v`` (recomputed here) is nonzero: an exact number's sign, or one of the search's
+    strict sign facts about exactly ``v``, confirmed by the rule checkers."""
+    if not v.free_symbols:
+        return exact_sign(v, {}) in (1, -1)
+    return any(f.sign.strict and exact_zero(f.expr - v) and check_fact(f, pb.domain)
+               for f in facts)
 
 
 def _check_by_terms(claim, cert: ByTerms, pb) -> tuple[bool, str]:
@@ -247,3 +271,43 @@ def _check_zero_point(claim, zp: ZeroPoint, pb) -> tuple[bool, str]:
     full = {s: point.get(s, pb.eq[s]) for s in pb.states}
     full.update({p: point.get(p, sp.Integer(1)) for p in pb.parameters})
     return exact_zero(value_at(expr, full)) and _in_domain(full, pb), "zero there exactly"
+
+
+def _check_invariance(claim, cert: ByInvariance, pb) -> tuple[bool, str]:
+    """The pieces are exactly the constraints active at x_eq; each face solves g = 0; g-dot
+    (recomputed here from the closed loop) restricted to it is the piece's; its sign fact
+    checks on the face (or it is identically zero); a leaving point is on its face, in the
+    set, with g-dot < 0 there exactly."""
+    if claim.name != INV:
+        return False, "an invariance certificate does not certify this claim"
+    closed, _ = boundary_constraints(pb)
+    active = [g for g in closed if exact_zero(value_at(g, pb.eq))]
+    if not all(any(exact_zero(p.g - g) for g in active) for p in cert.pieces):
+        return False, "a piece is not a constraint active at x_eq"
+    if claim.holds is True and len(active) != len(cert.pieces):
+        return False, "not every constraint active at x_eq has its piece"
+    for k, p in enumerate(cert.pieces):
+        if solve_face(p.g, pb.states) is None or p.variable in p.value.free_symbols \
+                or not exact_zero(p.g.xreplace({p.variable: p.value})):
+            return False, f"the face of {p.g} is not solved"
+        gdot = time_derivative(p.g, pb.states, pb.field_raw)
+        if not exact_zero(value_at(gdot, {p.variable: p.value}) - p.restricted):
+            return False, f"d/dt({p.g}) on its face is not the recorded restriction"
+        leaving = cert.leaving is not None and cert.leaving[0] == k
+        if leaving:
+            point = dict(cert.leaving[1])
+            if not (exact_zero(p.g.xreplace(point)) and _in_domain(point, pb)
+                    and exact_sign(p.restricted, point) == -1):
+                return False, "the leaving point is not on the face with d/dt(g) < 0"
+            continue
+        if claim.holds is not True:
+            continue
+        if p.fact is None:
+            if not exact_zero(p.restricted):
+                return False, f"d/dt({p.g}) on its face is not identically zero"
+        elif not (p.fact.sign.nonneg and exact_zero(p.fact.expr - p.restricted)
+                  and check_fact(p.fact, face_domain(pb, p.variable, p.value))):
+            return False, f"d/dt({p.g}) >= 0 on its face is not confirmed"
+    if claim.holds is False:
+        return (cert.leaving is not None), "a point where the flow leaves the set"
+    return True, "g-dot >= 0 on every boundary piece through x_eq, re-derived"

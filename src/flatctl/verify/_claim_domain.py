@@ -17,14 +17,57 @@ import sympy as sp
 
 from ..errors import InputError
 from ..symbolic import as_sympy
+from ._facts import Domain
 from ._problem import Problem
 from ._refutation import exact_sign
+from ._regions import relation_constraint
 from ._sign_search import find_fact
 
-__all__ = ["value_at"]
+__all__ = ["boundary_constraints", "face_domain", "value_at"]
 
 PD, SIGN, DEF = "V positive definite", "V-dot <= 0", "V-dot < 0 away from the equilibrium"
 LASALLE, NOT_AS = "LaSalle: invariant set is the equilibrium", "not asymptotically stable"
+INV = "the declared set is forward invariant"
+
+
+# ---------------------------------------------------------------- the claim's set
+def boundary_constraints(pb: Problem) -> tuple[tuple[sp.Expr, ...], tuple[sp.Expr, ...]]:
+    """The constraints that make up the claim's set K in the states, as (closed g >= 0,
+    open g > 0): declared state signs, the state domains, and a box region's faces (a
+    ball or a sublevel region is centred on x_eq: it contains a neighbourhood of it)."""
+    closed: list[sp.Expr] = []
+    strict: list[sp.Expr] = []
+    for s in pb.states:
+        if s.is_positive:
+            strict.append(s)
+        elif s.is_nonnegative:
+            closed.append(s)
+    for rel in pb.relations:
+        g, is_strict = relation_constraint(rel)
+        if g.free_symbols & set(pb.states):
+            (strict if is_strict else closed).append(g)
+    if pb.region.kind == "box":
+        by_name = {s.name: s for s in pb.states}
+        for name, (lo, hi) in pb.region.value.items():
+            closed += [by_name[name] - lo, hi - by_name[name]]
+    return tuple(closed), tuple(strict)
+
+
+def face_domain(pb: Problem, var: sp.Symbol, value: sp.Expr):
+    """The claim's domain restricted to the face ``var = value``: the other symbols'
+    bounds, and the constraints with ``var`` replaced (those that become numbers drop)."""
+    dom = pb.domain
+    bounds = {s: b for s, b in dom.bounds.items() if s != var}
+
+    def on_face(gs):
+        out = []
+        for g in gs:
+            h = sp.expand(as_sympy(g).xreplace({var: value}))
+            if h.free_symbols:
+                out.append(h)
+        return tuple(out)
+    return Domain(bounds, on_face(dom.constraints), on_face(dom.strict),
+                  f"{dom.description}, on {var} = {sp.sstr(value)}")
 
 
 # ---------------------------------------------------------------- values at a point

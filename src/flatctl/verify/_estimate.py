@@ -28,7 +28,7 @@ import sympy as sp
 
 from ..errors import ModelError
 from ..symbolic import System, as_sympy
-from ._budget import DEFAULT_TIMEOUT, Budget
+from ._budget import DEFAULT_TIMEOUT, Budget, attempt
 from ._problem import Problem, prepare
 from ._regions import Region
 
@@ -181,9 +181,11 @@ def _by_sos(pb: Problem, budget: Budget) -> RegionEstimate:
     elif den < 0:
         num = -num
     center = {s: pb.eq[s] for s in pb.states}
-    found = max_sublevel(sp.expand(-num), pb.V, pb.states, center, deadline=budget.deadline)
+    found = attempt("the sum-of-squares search", max_sublevel, sp.expand(-num), pb.V,
+                    pb.states, center, deadline=budget.deadline, failures=pb.failures)
     if found is None:
-        return _none(pb, "sum of squares (S-procedure)", "no sublevel certificate found")
+        return _none(pb, "sum of squares (S-procedure)", "; ".join(
+            pb.failures) or "no sublevel certificate found")
     c, cert = found
     ok, why = check_sos(cert)
     ok = ok and sp.expand(cert.target + num) == 0 and cert.margin > 0 and all(
@@ -205,9 +207,11 @@ def _pd_note(pb: Problem) -> str:
 def _by_interval(pb: Problem, budget: Budget) -> RegionEstimate:
     from ._boxes import check_sublevel, max_sublevel_interval
     center = {s: pb.eq[s] for s in pb.states}
-    found = max_sublevel_interval(pb.vdot, pb.V, pb.states, center, deadline=budget.deadline)
+    found = attempt("the interval search", max_sublevel_interval, pb.vdot, pb.V, pb.states,
+                    center, deadline=budget.deadline, failures=pb.failures)
     if found is None:
-        return _none(pb, "interval branch and bound", "no sublevel certificate found")
+        return _none(pb, "interval branch and bound", "; ".join(
+            pb.failures) or "no sublevel certificate found")
     c, cert = found
     ok, why = check_sublevel(cert)
     ok = ok and sp.simplify(cert.negative.expr - pb.vdot_raw) == 0

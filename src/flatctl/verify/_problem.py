@@ -9,7 +9,7 @@ and V-dot = grad(V) . f(x, law(x)); and builds the exact
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import sympy as sp
@@ -43,6 +43,8 @@ class Problem:
     relations: tuple[sp.Basic, ...]
     notes: tuple[str, ...] = ()
     enclosure: Any = None   # EnclosureCertificate: box around the sublevel component
+    #: methods whose back end failed (see :func:`flatctl.verify._budget.attempt`)
+    failures: list = field(default_factory=list, compare=False, repr=False)
 
     @property
     def states(self) -> tuple[sp.Symbol, ...]:

@@ -43,6 +43,7 @@ from ._claim_domain import (
     _sos_constraints,
     value_at,
 )
+from ._budget import attempt
 from ._facts import Sign
 from ._lasalle import largest_invariant_set
 from ._problem import Problem
@@ -59,17 +60,24 @@ def equilibrium_claims(pb: Problem) -> list[Claim]:
     at = tuple(pb.eq.items())
     f_eq = [value_at(f, pb.eq) for f in pb.field_raw]
     moving = [(s, v) for s, v in zip(pb.states, f_eq) if not exact_zero(v)]
+    # a refutation carries the strict sign facts the checker re-verifies (a number's sign
+    # it recomputes itself)
+    facts = tuple(f for f in (find_fact(v, pb.domain) for _, v in moving)
+                  if f is not None and f.sign.strict)
     eq_claim = Claim("equilibrium", "f(x_eq, law(x_eq)) = 0", not moving,
                      Identity(tuple(pb.field_raw), (0,) * len(pb.field_raw), at),
                      method="exact substitution",
                      note="" if not moving else "the closed loop moves there: " + ", ".join(
-                         f"d{s}/dt = {sp.sstr(v)}" for s, v in moving))
+                         f"d{s}/dt = {sp.sstr(v)}" for s, v in moving),
+                     extra={"facts": facts})
     if moving and not any(_nonzero(v, pb) for _, v in moving):
         eq_claim = dataclasses.replace(eq_claim, holds=None)
     v_eq = value_at(pb.V, pb.eq)
+    v_fact = None if exact_zero(v_eq) else find_fact(v_eq, pb.domain)
     v_claim = Claim("V(eq) = 0", "V(x_eq) = 0", exact_zero(v_eq), Identity(pb.V, 0, at),
                     method="exact substitution",
-                    note="" if exact_zero(v_eq) else f"V(x_eq) = {sp.sstr(v_eq)}")
+                    note="" if exact_zero(v_eq) else f"V(x_eq) = {sp.sstr(v_eq)}",
+                    extra={"facts": (v_fact,) if v_fact is not None else ()})
     if not v_claim.holds and not _nonzero(v_eq, pb):
         v_claim = dataclasses.replace(v_claim, holds=None)
     return [eq_claim, v_claim]
@@ -239,19 +247,21 @@ def positivity_claim(pb: Problem, seed: int = 0) -> Claim:
             if zp is not None:
                 return Claim(PD, statement, False, zp, method="zero set",
                              note=f"V = 0 at {dict(zp.point)}" + _local_hint(zs, pb))
-    quad = _quadratic(pb, V, Sign.POSITIVE)
+    quad = attempt("V > 0 as a quadratic form", _quadratic, pb, V, Sign.POSITIVE,
+                   failures=pb.failures)
     if quad is not None:
         return Claim(PD, statement, True, quad, method="quadratic form (LDL^T)",
                      note="V is a positive definite quadratic form")
-    gram = _gram(pb, V, False, margin="auto", deadline=None)
+    gram = attempt("V > 0 by a sum of squares", _gram, pb, V, False, margin="auto",
+                   deadline=None, failures=pb.failures)
     if gram is not None and gram.sos.margin > 0:
         return Claim(PD, statement, True, gram, method="sum of squares",
                      note=f"V >= {gram.sos.margin} |x - x_eq|^2")
-    box = _box(pb, V, True, None)
+    box = attempt("V > 0 by interval boxes", _box, pb, V, True, None, failures=pb.failures)
     if box is not None:
         return Claim(PD, statement, True, box, method="interval branch and bound")
-    cex = search_positive(-V, -V, pb.states, pb.parameters, pb.eq, pb.domain,
-                          quantity="V", seed=seed)
+    cex = attempt("a point where V <= 0", search_positive, -V, -V, pb.states, pb.parameters,
+                  pb.eq, pb.domain, quantity="V", seed=seed, failures=pb.failures)
     if cex is not None:
         return Claim(PD, statement, False, cex, method="counterexample",
                      note=f"V < 0 at {dict(cex.state)}")
@@ -278,20 +288,24 @@ def vdot_sign_claim(pb: Problem, seed: int = 0) -> Claim:
     split = _term_split(pb, pb.vdot, Sign.NONPOSITIVE, True)
     if split is not None:
         return Claim(SIGN, statement, True, ByTerms(split), method="terms")
-    quad = _quadratic(pb, pb.vdot, Sign.NEGATIVE)
+    quad = attempt("V-dot <= 0 as a quadratic form", _quadratic, pb, pb.vdot, Sign.NEGATIVE,
+                   failures=pb.failures)
     if quad is not None:
         return Claim(SIGN, statement, True, quad, method="quadratic form (LDL^T)",
                      extra={"strict": True})
-    gram = _gram(pb, pb.vdot, True, margin="auto", deadline=None)
+    gram = attempt("V-dot <= 0 by a sum of squares", _gram, pb, pb.vdot, True, margin="auto",
+                   deadline=None, failures=pb.failures)
     if gram is not None:
         return Claim(SIGN, statement, True, gram, method="sum of squares",
                      extra={"strict": gram.sos.margin > 0})
-    box = _box(pb, pb.vdot, False, None)
+    box = attempt("V-dot <= 0 by interval boxes", _box, pb, pb.vdot, False, None,
+                  failures=pb.failures)
     if box is not None:
         return Claim(SIGN, statement, True, box, method="interval branch and bound",
                      extra={"strict": True})
-    cex = search_positive(pb.vdot, pb.vdot_raw, pb.states, pb.parameters, pb.eq, pb.domain,
-                          quantity="vdot", seed=seed)
+    cex = attempt("a point where V-dot > 0", search_positive, pb.vdot, pb.vdot_raw, pb.states,
+                  pb.parameters, pb.eq, pb.domain, quantity="vdot", seed=seed,
+                  failures=pb.failures)
     if cex is not None:
         return Claim(SIGN, statement, False, cex, method="counterexample",
                      note=f"V-dot > 0 at {dict(cex.state)}, {cex.radius:.3g} from the "

@@ -39,6 +39,8 @@ from ._lasalle import LaSalle
 from ._problem import Problem, prepare
 from ._claim_check import check_claim
 from ._claim_domain import value_at
+from ._claim_domain import INV
+from ._invariance import invariance_claim
 from ._proofs import (
     equilibrium_claims,
     lasalle_claim,
@@ -121,8 +123,21 @@ class LyapunovResult:
 
     @property
     def proven(self) -> bool:
-        return all(self._established(n) is True for n in
+        """Stable (Lyapunov): the four claims shown and checked, and -- when the claims are
+        made on a set whose boundary passes through x_eq (declared state signs, state
+        domains, a box region's face) -- that set shown forward invariant near x_eq."""
+        core = all(self._established(n) is True for n in
                    ("equilibrium", "V(eq) = 0", "V positive definite", "V-dot <= 0"))
+        if self.claim(INV) is None:          # x_eq interior to the set (or no set at all)
+            return core
+        return core and self._established(INV) is True
+
+    @property
+    def invariant_set_shown(self) -> bool | None:
+        """Whether the claims' set is forward invariant near x_eq: None when x_eq is
+        interior to it (nothing to show) or not decided; True shown; False the flow leaves
+        it (a checked point)."""
+        return self._established(INV)
 
     @property
     def asymptotically_stable(self) -> bool | None:
@@ -295,12 +310,21 @@ def verify_lyapunov(sys: System, V, law=None, assumptions=None, *, equilibrium=N
     pb = prepare(sys, V, law, assumptions, equilibrium, Region.parse(region), domain, budget)
     claims = list(equilibrium_claims(pb))
     if all(c.holds for c in claims):
+        inv = budget.run("the declared set is forward invariant", invariance_claim, pb,
+                         default=Claim(INV, "the declared set is forward invariant near x_eq",
+                                       None, note="out of time"))
+        if inv is not None:
+            claims.append(inv)
         claims += _sign_claims(pb, budget, seed)
     checked = tuple(check_claim(c, pb) for c in claims)
+    steps = tuple(budget.exhausted) + pb.notes + tuple(pb.failures)
+    inv = _claim(checked, INV)
+    if inv is not None and inv.established is not True:
+        steps += (f"{INV}: {inv.note or 'not shown'}",)
     return LyapunovResult(
         pb.system, pb.V, pb.law, pb.vdot_raw, pb.vdot, _verdict(checked, pb.identically_zero),
         checked, _first_counterexample(checked, pb), _lasalle_of(checked), pb.eq, pb.region,
-        pb.identically_zero, tuple(budget.exhausted) + pb.notes)
+        pb.identically_zero, steps)
 
 
 def _lasalle_of(claims) -> LaSalle | None:
