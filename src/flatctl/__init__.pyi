@@ -4,7 +4,9 @@ from ._version import __version__ as __version__
 from .errors import (
     CallError as CallError,
     CodegenError as CodegenError,
+    ControllerFallbackWarning as ControllerFallbackWarning,
     FlatctlError as FlatctlError,
+    FlatctlWarning as FlatctlWarning,
     InputError as InputError,
     ModelError as ModelError,
     NotFlatError as NotFlatError,

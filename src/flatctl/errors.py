@@ -15,6 +15,10 @@ caller who does not know flatctl would catch (``ValueError``, ``TypeError``,
 - :class:`CodegenError` -- building, generating or verifying C failed;
 - :class:`SimulationError` -- a rollout produced a non-finite state;
 - :class:`OutputExistsError` -- a file would be overwritten without ``force``.
+
+Warnings: :class:`FlatctlWarning` is the base of flatctl's own warnings;
+:class:`ControllerFallbackWarning` says that a controller fell back on some steps (an MPC
+whose QP was not solved applied its documented fallback input) -- never silently.
 """
 
 from __future__ import annotations
@@ -22,7 +26,9 @@ from __future__ import annotations
 __all__ = [
     "CallError",
     "CodegenError",
+    "ControllerFallbackWarning",
     "FlatctlError",
+    "FlatctlWarning",
     "InputError",
     "ModelError",
     "NotFlatError",
@@ -84,3 +90,12 @@ class SimulationError(FlatctlError, RuntimeError):
 
 class OutputExistsError(FlatctlError, FileExistsError):
     """A file flatctl would write exists already (and ``force`` is False)."""
+
+
+class FlatctlWarning(UserWarning):
+    """Base class of the warnings flatctl gives on purpose (each names the fix)."""
+
+
+class ControllerFallbackWarning(FlatctlWarning, RuntimeWarning):
+    """A controller used its documented fallback on some steps (e.g. an MPC step whose QP
+    was not solved): the run's ``fallbacks`` and ``first_fallback_time`` say where."""

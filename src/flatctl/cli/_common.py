@@ -9,9 +9,9 @@ from pathlib import Path
 
 from ..errors import InputError
 
-__all__ = ["EXIT_BAD_INPUT", "EXIT_INTERNAL", "EXIT_OK", "EXIT_REFUTED", "EXIT_UNKNOWN", "OFF",
-           "UsageError", "emit", "json_default", "load_system_arg", "parse_floats", "parse_limit",
-           "parse_params", "parse_range"]
+__all__ = ["EXIT_BAD_INPUT", "EXIT_FAILED", "EXIT_INTERNAL", "EXIT_OK", "EXIT_REFUTED",
+           "EXIT_UNKNOWN", "OFF", "UsageError", "emit", "json_default", "load_system_arg",
+           "parse_floats", "parse_limit", "parse_params", "parse_range"]
 
 #: The word that turns a limit option off (``--v-max off``).
 OFF = "off"
@@ -21,6 +21,8 @@ OFF = "off"
 #: controller failed (see each command); 2 bad input; 3 unknown (what was not shown is
 #: named); 4 an internal error of flatctl (a defect: never an answer); 130 Ctrl-C.
 EXIT_OK, EXIT_REFUTED, EXIT_BAD_INPUT, EXIT_UNKNOWN, EXIT_INTERNAL = 0, 1, 2, 3, 4
+#: A run whose controller fell back on some steps (the same status as a failed solve).
+EXIT_FAILED = EXIT_REFUTED
 
 
 class UsageError(InputError):

@@ -17,10 +17,12 @@ errors and inputs against their bounds.
 from __future__ import annotations
 
 import math
+import warnings
 from pathlib import Path
 
-from ._common import EXIT_OK, UsageError, emit, load_system_arg
-from ._edges import check_output_file
+from ..errors import ControllerFallbackWarning
+from ._common import EXIT_FAILED, EXIT_OK, UsageError, emit, load_system_arg
+from ._edges import check_output_file, warn
 from ._laws import pole_sets
 from ._trackers import diagonal_weights, input_bounds
 
@@ -113,8 +115,15 @@ def cmd_compare(args) -> int:
                                       bounds=input_bounds(sys_, bounds)),
                 "mpc": mpc_tracker(sys_, ref, Q, R, N=args.horizon, dt=args.dt, bounds=bounds,
                                    params=list(params.values()) or None)}
-    cmp = compare_trackers(sys_, ref, trackers, noise_std=args.noise,
-                           seeds=range(1, args.seeds + 1), dt=args.dt)
+    with warnings.catch_warnings():     # reported once, below, per tracker
+        warnings.simplefilter("ignore", ControllerFallbackWarning)
+        cmp = compare_trackers(sys_, ref, trackers, noise_std=args.noise,
+                               seeds=range(1, args.seeds + 1), dt=args.dt)
+    failed = {name: s.fallbacks for name, s in cmp.scores.items() if s.fallbacks}
+    for name, count in failed.items():
+        warn("compare", f"the {name} tracker fell back on {count} steps over the "
+             f"{args.seeds} seeds (its documented fallback was applied there; exit 1). Fix: "
+             "more --iterations, a longer --horizon, less --noise or looser bounds.")
     data = cmp.to_json()
     if args.plot:
         from ..plot import plot_comparison
@@ -124,7 +133,7 @@ def cmd_compare(args) -> int:
             f"{args.seeds}, dt {args.dt:g} s, MPC horizon {args.horizon}, scored on "
             f"{', '.join(cmp.outputs)}\n" + cmp.table())
     emit(data, text, args.json)
-    return EXIT_OK
+    return EXIT_FAILED if failed else EXIT_OK
 
 
 def register(sub) -> None:

@@ -176,6 +176,15 @@ _HINTS: tuple[tuple[re.Pattern, str, str], ...] = (
                 "file"),
     (re.compile(r"timeout=20 \(CLI: --timeout 20\)"), "--timeout", "--timeout 20"),
     (re.compile(r"pass timeout= / --timeout"), "--timeout", "pass --timeout"),
+    # the planner's fixes name both spellings: keep the command's one
+    (re.compile(r"a final time guess \(tf_guess=\.\.\., CLI (--tf-guess S)\)"),
+     "--tf-guess", r"a final time guess (\1)"),
+    (re.compile(r"a (longer fixed|fixed) final time \(tf=\.\.\., CLI (--tf S)\)"), "--tf",
+     r"a \1 final time (\2)"),
+    (re.compile(r"a free final time \(tf=None, CLI: (without --tf)\)"), "--tf",
+     r"a free final time (\1)"),
+    (re.compile(r"a larger time weight \(time_weight=\.\.\., CLI (--time-weight W)\)"),
+     "--time-weight", r"a larger time weight (\1)"),
     # "Fix: e.g. dt=0.1." from the library's checks, in the flags' spelling
     (re.compile(r"\bdt=(?=[-+0-9.])"), "--dt", "--dt "),
     (re.compile(r"\btf=(?=[-+0-9.])"), "--tf", "--tf "),
@@ -192,4 +201,5 @@ def cli_spelling(message: str, flags: Iterable[str]) -> str:
             message = pattern.sub(cli, message)
         elif not cli.endswith(" "):   # a value hint ("dt=0.1") stays as it is
             message = re.sub(r"(?:,? or )?" + pattern.pattern, "", message)
-    return message
+    # a fix left out at the head of a list leaves its comma behind
+    return re.sub(r"Fix: ,\s*", "Fix: ", message).replace(", ,", ",")

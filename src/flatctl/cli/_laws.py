@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import re
 
-import sympy as sp
 
 from ._common import UsageError, parse_floats
 from ._params import require_params
@@ -116,9 +115,8 @@ def _lyapunov(ctx: LawContext) -> Built:
         raise UsageError(f"{model.source!r} has no [lyapunov.law] for --law lyapunov. Fix: add "
                          "a [lyapunov] section with V and [lyapunov.law], or use --law "
                          "tracker.")
-    eq = model.equilibrium or {s: sp.Integer(0) for s in model.system.states}
-    distance = sp.sqrt(sum((s - eq[s]) ** 2 for s in model.system.states))
-    law = law.with_diagnostics({"position_error": distance})
+    # the file's law carries V and the distance to the equilibrium as its diagnostics, as
+    # it does from Python (ModelFile.feedback_law): one answer from both doors
     params = require_params(model.system, ctx.values, ctx.command)
     return Built(compile_law(law, _for(law, params)), params,
                  (f"law: [lyapunov.law] of {model.source!r} (a regulator; its "

@@ -178,7 +178,8 @@ _EXTRA_COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = []
 _VALUE_OPTIONS = ("--box", "--poles", "--x0", "--xf", "--goal", "--obstacle", "--bound",
                   "--kp", "--kd", "--tf", "--dt", "--noise", "--zeta", "--omega-n", "--k1",
                   "--k2", "--k3", "--v-max", "--omega-max", "--v-min", "--a-max", "--rho-eps",
-                  "--time-weight", "--N", "--timeout", "--ball", "--seed", "--monte-carlo",
+                  "--time-weight", "--tf-guess", "--N", "--timeout", "--ball", "--seed",
+                  "--monte-carlo",
                   "--param", "--limit")
 
 

@@ -132,9 +132,12 @@ def cmd_plan(args) -> int:
     if same_place(sys_, problem["x0"], problem["xf"]):
         warn("plan", "the goal xf equals the start x0: the plan is to stay (tf is the "
              "shortest the solver allows). Fix: a different --xf.")
+    if args.tf_guess is not None and problem["tf"] is not None:
+        raise UsageError("--tf-guess is the first guess of a free final time; the final time "
+                         "is fixed here (--tf or the file's [plan] tf). Fix: drop one of them.")
     traj = plan(sys_, problem["x0"], problem["xf"], bounds=problem["bounds"], N=problem["N"],
                 tf=problem["tf"], time_weight=args.time_weight, obstacles=obstacles,
-                method=args.method, params=params)
+                method=args.method, params=params, tf_guess=args.tf_guess)
     if args.plot:
         from ..plot import plot_trajectory
         plot_trajectory(traj, bounds=problem["bounds"], obstacles=obstacles, path=args.plot,
@@ -165,6 +168,9 @@ def register(sub) -> None:
                    help="fixed final time, s (default: the file's [plan] tf, else free)")
     p.add_argument("--time-weight", type=float, default=1.0,
                    help="weight of tf in the cost (free tf)")
+    p.add_argument("--tf-guess", type=float, default=None, metavar="S",
+                   help="free tf: the final time of the first guess, s (default: from the "
+                   "model's distances and limits, then a short sweep)")
     p.add_argument("--N", type=int, default=None,
                    help="number of intervals (default: the file's [plan] N, else 50)")
     p.add_argument("--method", choices=("multiple-shooting", "collocation"),

@@ -16,7 +16,16 @@ import warnings
 from pathlib import Path
 from typing import Any
 
-from ._common import EXIT_OK, UsageError, emit, load_system_arg, parse_floats, parse_limit
+from ..errors import ControllerFallbackWarning
+from ._common import (
+    EXIT_FAILED,
+    EXIT_OK,
+    UsageError,
+    emit,
+    load_system_arg,
+    parse_floats,
+    parse_limit,
+)
 from ._edges import (
     EXIT_INTERRUPTED,
     HelpFormatter,
@@ -154,7 +163,7 @@ def _monte_carlo(args, sys_, controller, x0s_of, tf: float, params=None):
         warn("simulate", f"{int((~mc.converged).sum())} of {mc.runs} runs did not converge by "
              f"tf = {tf:g} s (worst: run {w} from x0 = {mc.x0s[w].round(4).tolist()}). Fix: a "
              "longer --tf.")
-    return mc.to_json(), str(mc), EXIT_OK
+    return mc.to_json(), str(mc), EXIT_FAILED if mc.fallback_runs else EXIT_OK
 
 
 def _after_run(res, args, tf: float, reference=None) -> None:
@@ -189,6 +198,9 @@ def _report(res, notes=()) -> str:
         lines.append(f"tracking RMS error {res.rms_error:.4g}")
     verdict = {True: "yes", False: "NO (see the warning)", None: "undefined (no final error)"}
     lines.append(f"converged at tf = {res.tf:g} s: {verdict[res.converged]}")
+    if res.fallbacks:
+        lines.append(f"CONTROLLER FAILED on {res.fallbacks} of {res.steps} steps (first at t = "
+                     f"{res.first_fallback_time:g} s): the documented fallback was applied")
     return "\n".join(lines)
 
 
@@ -327,13 +339,16 @@ def _simulate_file(args, kind: str, sys_, model):
         x0 = reference.states[:, 0]
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", RuntimeWarning)
+        warnings.simplefilter("always", ControllerFallbackWarning)
         res = simulate(sys_, built.controller, x0, tf=tf, dt=args.dt, reference=reference,
                        noise_std=args.noise, seed=args.seed, params=built.plant_params)
     for w in caught:         # the library's warnings in the command's words and flags
         text = str(w.message)
-        if "QPs of the MPC were not solved" in text:
-            text = text.split(" Fix:")[0] + (" Fix: a longer --horizon, a start nearer the "
-                                             "reference, less --noise or looser bounds.")
+        if issubclass(w.category, ControllerFallbackWarning):
+            text = text.split(" Fix:")[0] + (" Fix: more --iterations, a longer --horizon, "
+                                             "a start nearer the reference, less --noise or "
+                                             "looser bounds (exit 1: the controller failed "
+                                             "on some steps).")
         warn("simulate", text)
     _after_run(res, args, tf, reference)
     if args.plot:
@@ -349,7 +364,7 @@ def _simulate_file(args, kind: str, sys_, model):
         data["qp_fails"], data["clips"] = int(res.memory[-2, -1]), int(res.memory[-1, -1])
     if reference is not None:
         data["reference_tf"] = reference.tf
-    return data, _report(res, built.notes), EXIT_OK
+    return data, _report(res, built.notes), EXIT_FAILED if res.fallbacks else EXIT_OK
 
 
 def _start(args, model, sys_):

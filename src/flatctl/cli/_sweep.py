@@ -7,8 +7,9 @@ sweeps a parameter, ``--starts N`` draws the starts in a box, ``--seeds K`` and
 ``--noise S1,S2`` add noise dimensions. The summary is printed (``--json``: one object);
 ``--out FILE.nc`` stores every run as netCDF. Exit status: 0 every run finished (warning
 when some did not converge), 1 some runs failed (non-finite or error, reported per
-run), 2 bad input, 3 the engine is not available (Dask not installed, no scheduler at the
-address), 130 interrupted.
+run) or the controller fell back on some steps (the ``fallbacks`` variable), 2 bad
+input, 3 the engine is not available (Dask not installed, no scheduler at the address),
+130 interrupted.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ import warnings
 from pathlib import Path
 from typing import Any
 
+from ..errors import ControllerFallbackWarning
 from ._common import EXIT_OK, EXIT_REFUTED, UsageError, emit, load_system_arg, parse_floats
 from ._edges import EXIT_INTERRUPTED, HelpFormatter, warn
 from ._laws import LawContext, add_law_options, choose_law, planned_reference, read_reference
@@ -194,6 +196,7 @@ def _report(summary: dict, out: str | None) -> str:
              f"{summary['chunk_size']} starts a task)"]
     for row in summary["table"]:
         keys = [k for k in row if k not in ("runs", "converged_fraction", "failed",
+                                              "not_run", "fallback_runs",
                                               "time_to_converge_median",
                                               "time_to_converge_max", "max_abs_u",
                                               "saturated_mean")]
@@ -203,7 +206,10 @@ def _report(summary: dict, out: str | None) -> str:
         umax = ", ".join(f"|{u}| {'-' if v is None else f'{v:.3g}'}"
                          for u, v in row["max_abs_u"].items())
         lines.append(f"  {label}: converged {100 * row['converged_fraction']:.1f}%, time to "
-                     f"converge {ttc}, max {umax}, failed {row['failed']}")
+                     f"converge {ttc}, max {umax}, failed {row['failed']}"
+                     + (f", not run {row['not_run']}" if row.get("not_run") else "")
+                     + (f", FELL BACK {row['fallback_runs']}" if row.get("fallback_runs")
+                        else ""))
     counts = ", ".join(f"{v} {k}" for k, v in summary["status"].items() if v)
     lines.append(f"runs: {counts}; {summary['wall_seconds']:.2f} s, "
                  f"{summary['start_steps_per_second']:.3g} start-steps/s")
@@ -225,8 +231,9 @@ def cmd_sweep(args) -> int:
         raise UsageError(f"--noise: standard deviations must be >= 0; got {args.noise!r}.")
     scheduler = None if args.scheduler in (None, "threads") else args.scheduler
     try:
-        with warnings.catch_warnings():  # failed runs: reported below, one line
+        with warnings.catch_warnings():  # failed runs, fallbacks: reported below, one line
             warnings.filterwarnings("ignore", "[0-9]+ of [0-9]+ sweep runs failed")
+            warnings.simplefilter("ignore", ControllerFallbackWarning)
             ds = sweep(sys_, controller, starts=starts, params=params or None,
                        seeds=list(range(args.seed, args.seed + args.seeds)),
                        noise_std=noise, tf=tf if args.tf is None else args.tf, dt=args.dt,
@@ -247,11 +254,16 @@ def cmd_sweep(args) -> int:
         first = summary["messages"][0] if summary["messages"] else "a non-finite state"
         warn("sweep", f"{failed} of {summary['runs']} runs failed (first: {first}); see "
              "status, failed_step and error in --out, or the messages in --json.")
+    fell = summary["fallback_runs"]
+    if fell:
+        warn("sweep", f"the controller fell back on some steps in {fell} of {summary['runs']} "
+             "runs (its documented fallback was applied there; exit 1); see fallbacks in "
+             "--out. Fix: more --iterations, starts nearer the reference, or looser bounds.")
     missed = int((~ds.converged.values).sum()) - failed
     if missed:
         warn("sweep", f"{missed} of {summary['runs']} runs did not converge by tf. Fix: a "
              "longer --tf, other gains, or accept them as the sweep's answer.")
-    return EXIT_REFUTED if failed else EXIT_OK
+    return EXIT_REFUTED if failed or fell else EXIT_OK
 
 
 def register(sub) -> None:
@@ -269,7 +281,8 @@ def register(sub) -> None:
         "  track      the flatness tracker (3.4) on the extended unicycle, following the\n"
         "             course's reference; starts offset in (x, y) from its start\n"
         "  FILE.toml  a model file's controller (--law lyapunov or tracker)\n\n"
-        "Exit status: 0 every run finished, 1 some runs failed (non-finite or error; "
+        "Exit status: 0 every run finished, 1 some runs failed (non-finite or error, or the "
+        "controller fell back on some steps; "
         "reported per run), 2 bad input, 3 engine not available, 130 interrupted.")
     p.add_argument("target", metavar="TARGET", help="'pose', 'track' or a model file FILE.toml")
     p.add_argument("--grid", action="append", default=[], metavar="NAME=LO:HI:N",

@@ -44,6 +44,7 @@ from ._protocols import (
     SolverEntry,
     StatefulController,
     busy_error,
+    fallback_index,
 )
 from ._range import commanded_memory, range_operands
 from ._stateful_law import StatefulCompiledLaw
@@ -71,6 +72,7 @@ __all__ = [
     "compile_law",
     "controller_from_spec",
     "dynamics_function",
+    "fallback_index",
     "generic_function",
     "hermite_function",
     "range_operands",

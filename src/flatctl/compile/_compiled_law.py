@@ -157,7 +157,9 @@ def compile_law(law, params: Mapping[str, float] | None = None, *, system=None, 
 
     ``law`` is a :class:`~flatctl.laws.FeedbackLaw` (e.g. ``load_model(f).feedback_law``),
     or a mapping ``{input: expression}`` (``load_model(f).law``) together with
-    ``system=`` (the regulator then measures the system's states). ``params`` gives a
+    ``system=`` (the regulator then measures the system's states). A law that knows
+    values of its parameters (``load_model(f).feedback_law``: the file's ``[parameters]``)
+    uses them where ``params`` gives none; otherwise ``params`` gives a
     value for every parameter of the law (none needed when it has none).
 
     Raises
@@ -185,4 +187,13 @@ def compile_law(law, params: Mapping[str, float] | None = None, *, system=None, 
                          f"{law!r:.80}. Fix: build one (flatctl.laws) or take a model file's "
                          "law: load_model(path).feedback_law.")
     cls = StatefulCompiledLaw if law.memory else CompiledLaw
+    if law.values:   # the law's known values (a model file's), and any given on top
+        defaults = dict(law.values)
+        if params is not None and not isinstance(params, Mapping):
+            raise ModelError(f"params of {law.name!r} must be a mapping name -> value; got "
+                             f"{type(params).__name__}. Fix: e.g. {{'k': 1.0}}.")
+        merged = {**defaults, **dict(params or {})}
+        # a model's values for parameters this law does not use are not an error
+        params = {k: v for k, v in merged.items()
+                  if k in law.parameter_names or k not in defaults}
     return cls(law, {} if params is None else params, **options)

@@ -24,6 +24,14 @@ Optional member, for trackers whose reference row is more than the reference its
 times from a Trajectory (or None: the controller's own), e.g. x_d, u_d and the gains
 K(t_k) of the time-varying LQR, or the horizon window and terminal weight of the MPC.
 :func:`flatctl.sim.simulate` (and everything built on it) calls it when present.
+
+Optional member of a stateful controller that can fall back: ``fallback_index`` -- the
+index into its memory of the flag that is nonzero after a step that did not compute its
+command as designed and applied its documented fallback instead (the MPC's ``status``:
+the QP was not solved). Simulation counts those steps (``SimulationResult.fallbacks``,
+``first_fallback_time``) and warns (:class:`~flatctl.errors.ControllerFallbackWarning`);
+the command line reports them and exits 1. None (or absent): the controller never falls
+back.
 """
 
 from __future__ import annotations
@@ -40,7 +48,7 @@ from .._c import IterativeStep
 from ..errors import CallError
 
 __all__ = ["CTarget", "Controller", "LawEntry", "SolverEntry", "StatefulController",
-           "busy_error"]
+           "busy_error", "fallback_index"]
 
 
 @runtime_checkable
@@ -160,3 +168,9 @@ class CTarget(Protocol):
     def c_entries(self) -> tuple[LawEntry | SolverEntry, ...]: ...
 
     def to_spec(self) -> dict: ...
+
+
+def fallback_index(controller) -> int | None:
+    """The memory index of ``controller``'s fallback flag (see the module), or None."""
+    index = getattr(controller, "fallback_index", None)
+    return index if isinstance(index, int) and not isinstance(index, bool) else None

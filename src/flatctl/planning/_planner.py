@@ -30,7 +30,7 @@ import casadi as ca
 import numpy as np
 
 from ..errors import ModelError, SolveError
-from ..symbolic import System, integrator_states, planar_structure
+from ..symbolic import System, integrator_inputs, integrator_states, planar_structure
 from ._problem import OCPProblem, check_boundary
 from ._trajectory import Trajectory
 from ._guesses import fill_ends, guess_directions, straight_line_guess
@@ -50,6 +50,13 @@ _WARM = {"warm_start_init_point": "yes", "warm_start_bound_push": 1e-9,
          "warm_start_slack_bound_push": 1e-9, "warm_start_mult_bound_push": 1e-9,
          "mu_init": 1e-5}
 _TF_MIN = 1e-6
+#: Rest-to-rest time-optimal constants of a chain of r integrators driven by |u| <= U over
+#: a distance D: T = (c_r D / U)^(1/r) (bang-bang: 1 switch for r = 2, 3 for r = 3, ...).
+_CHAIN_CONSTANTS = (1.0, 4.0, 32.0, 512.0)
+#: Factors of the tf guess tried in turn when every attempt at the first guess fails
+#: (free tf): a short sweep, since IPOPT may call a problem infeasible from a guess far
+#: from the time the motion needs.
+TF_SWEEP = (2.0, 4.0, 0.5, 8.0)
 
 
 # ---------------------------------------------------------------- the planner
@@ -97,6 +104,12 @@ class Planner:
         about 3.3e-3 at r = 0.5, below the default 0.01.
     max_iter : int
         IPOPT's iteration limit per attempt.
+    tf_guess : float, optional
+        Free tf: the final time of the initial guesses. Default: from the model's own
+        scales -- the straight-line distance over 80 % of the speed limit for a planar
+        vehicle, and the rest-to-rest time-optimal bound of every chain of integrators
+        driven by a bounded input (T = (c_r D / U)^(1/r)) -- and, when every attempt from
+        it fails, a short sweep of it times :data:`TF_SWEEP`.
 
     Examples
     --------
@@ -111,11 +124,16 @@ class Planner:
                  tf: float | None = None, time_weight: float = 1.0, R=None,
                  obstacles: Sequence = (), method: str = "multiple-shooting",
                  params: Mapping | None = None, obstacle_margin: float = 0.01,
-                 max_iter: int = 1000):
+                 max_iter: int = 1000, tf_guess: float | None = None):
         self.problem = OCPProblem.create(
             sys, bounds=bounds, N=N, tf=tf, time_weight=time_weight, R=R, obstacles=obstacles,
             method=method, params=params, obstacle_margin=obstacle_margin)
         self._max_iter = int(max_iter)
+        if tf_guess is not None and (isinstance(tf_guess, bool) or not isinstance(
+                tf_guess, (int, float)) or not 0 < tf_guess < np.inf):
+            raise ModelError(f"tf_guess must be a finite number of seconds > 0; got "
+                             f"{tf_guess!r}. Fix: e.g. tf_guess=5.0 (CLI: --tf-guess 5).")
+        self._tf_given = None if tf_guess is None else float(tf_guess)
         self._warm_solver: ca.Function | None = None
         self._last: _Attempt | None = None
         start = time.perf_counter()
@@ -222,6 +240,13 @@ class Planner:
         if not (attempts and attempts[0].ok):
             for label, w0 in self._guesses(x0v, xfv, guess):
                 attempts.append(self._run(label, self._solver, w0, p, lbg, ubg))
+        if not any(a.ok for a in attempts) and guess is None and self.problem.tf is None:
+            for factor in TF_SWEEP:     # a short sweep of the tf guess
+                tried = [self._run(f"{label}, tf x {factor:g}", self._solver, w0, p, lbg, ubg)
+                         for label, w0 in self._guesses(x0v, xfv, None, factor)]
+                attempts += tried
+                if any(a.ok for a in tried):
+                    break
         ok = [a for a in attempts if a.ok]
         seconds = time.perf_counter() - start
         if not ok:
@@ -246,8 +271,8 @@ class Planner:
         name = (sys.input_names if kind == "input" else sys.state_names)[idx]
         return self.problem.bounds.get(name, (-np.inf, np.inf))
 
-    def _guesses(self, x0v, xfv, guess):
-        """(label, w0) pairs of initial guesses."""
+    def _guesses(self, x0v, xfv, guess, factor: float = 1.0):
+        """(label, w0) pairs of initial guesses (free tf: the tf guess times ``factor``)."""
         pb, lay = self.problem, self.layout
         if isinstance(guess, Trajectory):
             if guess.system.state_names != pb.system.state_names:
@@ -264,30 +289,44 @@ class Planner:
         dirs = choices[guess] or guess_directions(pb.system, x0v, xfv, (lo_v, hi_v))
         out = []
         for d in dirs:
-            tf = pb.tf or self._tf_guess(x0v, xfv, hi_v if d > 0 else -lo_v)
+            tf = pb.tf or factor * (self._tf_given or self._tf_guess(
+                x0v, xfv, hi_v if d > 0 else -lo_v))
             X, U = straight_line_guess(pb.system, lay.N, x0v, xfv, tf, d, *self._box)
             out.append(("forward" if d > 0 else "backward", lay.pack(X, U, tf)))
         return out
 
     def _tf_guess(self, x0v, xfv, speed_max: float) -> float:
-        """Straight-line length over 80 % of the speed limit (1 m/s if unbounded), >= 1.
-
-        Without x and y: the longest time a chain of integrators (p' = v) needs at 80 %
-        of its rate state's bound in the direction of travel, >= 1.
-        """
-        names = self.problem.system.state_names
-        if not {"x", "y"} <= set(names):
-            a, b = fill_ends(x0v, xfv)
-            times = [1.0]
-            for i, j in integrator_states(self.problem.system):
-                lo, hi = self.problem.bounds.get(names[j], (-np.inf, np.inf))
-                limit = hi if b[i] >= a[i] else -lo
-                if np.isfinite(limit) and limit > 0:
-                    times.append(abs(b[i] - a[i]) / (0.8 * limit))
-            return max(times)
-        ends = [v[[names.index("x"), names.index("y")]] for v in fill_ends(x0v, xfv)]
-        speed = 0.8 * speed_max if np.isfinite(speed_max) and speed_max > 0 else 1.0
-        return max(float(np.hypot(*(ends[1] - ends[0]))) / speed, 1.0)
+        """The model's own time scale for the move (see ``tf_guess`` of the class), >= 1:
+        a planar vehicle's distance over 80 % of its speed limit (1 m/s unbounded), each
+        integrator chain's rest-to-rest time-optimal bound under its input's limit, and
+        each rate-bounded state's distance over 80 % of its rate bound."""
+        sys, bounds = self.problem.system, self.problem.bounds
+        names = sys.state_names
+        a, b = fill_ends(x0v, xfv)
+        times = [1.0]
+        if {"x", "y"} <= set(names):
+            ends = [v[[names.index("x"), names.index("y")]] for v in (a, b)]
+            speed = 0.8 * speed_max if np.isfinite(speed_max) and speed_max > 0 else 1.0
+            times.append(float(np.hypot(*(ends[1] - ends[0]))) / speed)
+        rate = dict(integrator_states(sys))          # x_i' = x_j
+        for i, j in rate.items():
+            lo, hi = bounds.get(names[j], (-np.inf, np.inf))
+            limit = hi if b[i] >= a[i] else -lo
+            if np.isfinite(limit) and limit > 0:
+                times.append(abs(b[i] - a[i]) / (0.8 * limit))
+        driven = {i: k for k, i in integrator_inputs(sys)}   # x_i' = u_k
+        for head in range(sys.nstates):
+            order, tail = 1, head
+            while tail in rate and order < len(_CHAIN_CONSTANTS):
+                tail, order = rate[tail], order + 1
+            if tail not in driven:
+                continue
+            lo, hi = bounds.get(sys.input_names[driven[tail]], (-np.inf, np.inf))
+            limit = min(abs(lo), abs(hi))
+            if np.isfinite(limit) and limit > 0:
+                times.append((_CHAIN_CONSTANTS[order - 1] * abs(b[head] - a[head]) / limit)
+                             ** (1.0 / order))
+        return max(times)
 
     def _run(self, label, solver, w0, p, lbg, ubg, warm: _Attempt | None = None) -> _Attempt:
         args = {"x0": w0, "p": p, "lbx": self._lbx, "ubx": self._ubx, "lbg": lbg, "ubg": ubg}
@@ -324,8 +363,13 @@ class Planner:
         return SolveError(
             f"No feasible trajectory for {pb.system.name!r} (tf {tf}, N = {pb.N}, "
             f"{pb.method}); attempts: " + "; ".join(lines) + f". Accepted: status in "
-            f"{ACCEPTED_STATUS} and violation <= {FEASIBILITY_TOL}. Fix: relax the bounds, "
-            "lengthen tf (or free it), move the obstacles, or give a guess.",
+            f"{ACCEPTED_STATUS} and violation <= {FEASIBILITY_TOL}. Fix: "
+            + ("a final time guess (tf_guess=..., CLI --tf-guess S), a fixed final time "
+               "(tf=..., CLI --tf S), a larger time weight (time_weight=..., CLI "
+               "--time-weight W), or looser bounds" if pb.tf is None else
+               "a longer fixed final time (tf=..., CLI --tf S), a free final time "
+               "(tf=None, CLI: without --tf), or looser bounds")
+            + (", or obstacles moved" if pb.obstacles else "") + ".",
             status=best.status,
             stats={"attempts": [_attempt_stats(a) for a in attempts],
                    "solve_seconds": seconds, "build_seconds": self.build_seconds})
@@ -355,7 +399,8 @@ def _attempt_stats(a: _Attempt) -> dict:
 def plan(sys: System, x0, xf, *, bounds: Mapping | None = None, N: int = 50,
          tf: float | None = None, time_weight: float = 1.0, R=None,
          obstacles: Sequence = (), method: str = "multiple-shooting", guess=None,
-         params: Mapping | None = None, obstacle_margin: float = 0.01) -> Trajectory:
+         params: Mapping | None = None, obstacle_margin: float = 0.01,
+         tf_guess: float | None = None) -> Trajectory:
     """Plan an open-loop reference from x0 to xf: build a :class:`Planner` and solve.
 
     See :class:`Planner` for the parameters and :meth:`Planner.solve` for ``guess``.
@@ -370,6 +415,6 @@ def plan(sys: System, x0, xf, *, bounds: Mapping | None = None, N: int = 50,
     """
     planner = Planner(sys, bounds=bounds, N=N, tf=tf, time_weight=time_weight, R=R,
                       obstacles=obstacles, method=method, params=params,
-                      obstacle_margin=obstacle_margin)
+                      obstacle_margin=obstacle_margin, tf_guess=tf_guess)
     return planner.solve(x0, xf, guess=guess)
 

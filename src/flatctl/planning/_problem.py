@@ -98,7 +98,9 @@ def _check_obstacles(sys: System, obstacles) -> tuple[tuple[float, float, float]
 
 
 def _check_params(sys: System, params) -> dict[str, float]:
-    params = dict(params or {})
+    """Every parameter's value: ``params`` over the system's own known values (a model
+    file's ``[parameters]``)."""
+    params = {**dict(sys.values), **dict(params or {})}
     unknown = sorted(set(params) - set(sys.parameter_names))
     missing = [p for p in sys.parameter_names if p not in params]
     if unknown or missing:

@@ -57,13 +57,16 @@ class TrackerScore:
     step_us_p99: float | None
     per_seed: tuple[dict, ...] = ()
     extra: Mapping = field(default_factory=dict)
+    #: steps (over every seed) on which the tracker applied its fallback
+    fallbacks: int = 0
 
     def to_json(self) -> dict:
         return {"rms_error": self.rms_error, "max_error": self.max_error,
                 "final_error": self.final_error,
                 "input_bound_violations": self.input_bound_violations,
                 "step_us_median": self.step_us_median, "step_us_p99": self.step_us_p99,
-                "per_seed": list(self.per_seed), **dict(self.extra)}
+                "fallbacks": self.fallbacks, "per_seed": list(self.per_seed),
+                **dict(self.extra)}
 
 
 @dataclass(frozen=True, eq=False)
@@ -92,13 +95,14 @@ class Comparison:
     def table(self) -> str:
         """A plain-text table of the scores."""
         head = (f"{'tracker':<10} {'RMS [m]':>9} {'max':>9} {'final':>9} {'out of bounds':>13} "
-                f"{'step median us':>15} {'p99 us':>9}")
+                f"{'step median us':>15} {'p99 us':>9} {'fallbacks':>9}")
         rows = [head]
         for n, s in self.scores.items():
             med = "-" if s.step_us_median is None else f"{s.step_us_median:.1f}"
             p99 = "-" if s.step_us_p99 is None else f"{s.step_us_p99:.1f}"
             rows.append(f"{n:<10} {s.rms_error:>9.4f} {s.max_error:>9.4f} {s.final_error:>9.4f} "
-                        f"{s.input_bound_violations:>13d} {med:>15} {p99:>9}")
+                        f"{s.input_bound_violations:>13d} {med:>15} {p99:>9} "
+                        f"{s.fallbacks:>9d}")
         return "\n".join(rows)
 
     def __repr__(self) -> str:
@@ -241,7 +245,9 @@ def compare_trackers(sys, reference, trackers: Mapping, noise_std=0.0,
                            outputs=list(outputs) if c is None else None)
             rms, worst, final = _errors(res, outputs)
             entry = {"seed": seed, "rms_error": rms, "max_error": worst, "final_error": final,
-                     "input_bound_violations": _violations(res, bounds)}
+                     "input_bound_violations": _violations(res, bounds),
+                     "fallbacks": res.fallbacks,
+                     "first_fallback_time": res.first_fallback_time}
             if res.memory is not None and tuple(c.law.memory_names[-3:]) == COUNTERS:
                 entry["qp_fails"] = int(res.memory[-2, -1])
                 entry["clips"] = int(res.memory[-1, -1])
@@ -260,7 +266,7 @@ def compare_trackers(sys, reference, trackers: Mapping, noise_std=0.0,
             int(sum(e["input_bound_violations"] for e in per_seed)),
             None if times is None else float(np.median(times)),
             None if times is None else float(np.percentile(times, 99)), tuple(per_seed),
-            extra)
+            extra, int(sum(e["fallbacks"] for e in per_seed)))
         runs[name] = first
     return Comparison(sys.name, outputs, tuple(float(s) for s in std), seeds, dt, bounds,
                       scores, runs, reference)

@@ -132,12 +132,18 @@ def noise_levels(noise_std, sys) -> np.ndarray:
 
 
 def parameter_values(sys, params) -> tuple[float, ...]:
-    """Values of the plant parameters, in ``sys.parameters`` order."""
+    """Values of the plant parameters, in ``sys.parameters`` order: ``params`` (a mapping
+    over the system's own known values, a model file's ``[parameters]``, or a sequence),
+    else the known values."""
     names = sys.parameter_names
+    known = dict(getattr(sys, "values", {}) or {})
+    if params is None and known:
+        params = known
     if params is None and names:
         raise ModelError(f"{sys.name!r} has parameters {list(names)}; simulate needs their "
                          "values. Fix: pass params={name: value, ...}.")
     if isinstance(params, Mapping):
+        params = {**known, **params}
         missing = [n for n in names if n not in params]
         unknown = sorted(str(k) for k in params if str(k) not in names)
         if missing or unknown:

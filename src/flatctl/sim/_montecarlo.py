@@ -13,13 +13,14 @@ from __future__ import annotations
 
 import sys
 import time
+import warnings
 
 import numpy as np
 
-from ..errors import InputError, ModelError
+from ..errors import ControllerFallbackWarning, InputError, ModelError
 from ._inputs import MAX_RESULT_BYTES, real_values
 from ._results import MonteCarloResult, converged
-from ._simulate import draw_noise, prepare, run
+from ._simulate import draw_noise, fallback_steps, prepare, run
 
 __all__ = ["MAX_TRAJECTORY_BYTES", "MonteCarloInterrupted", "monte_carlo",
            "monte_carlo_bytes"]
@@ -168,18 +169,26 @@ def monte_carlo(sys, controller, x0s, *, tf: float, dt: float, reference=None,
                              f"{MAX_TRAJECTORY_BYTES / 2**30:.0f} GiB). Fix: fewer runs or "
                              "steps, or trajectories=False (final states only).")
         kept = (np.empty((runs, nx, n + 1)), np.empty((runs, nu, n + 1)))
+    fell = np.zeros(runs, dtype=int)
     finals, sim, done = _monte_carlo_runs(plan, x0s, np.random.default_rng(seed), kept,
-                                          progress)
+                                          progress, (controller, fell))
+    if fell[:done].any():
+        warnings.warn(f"the controller fell back on {int(fell[:done].sum())} steps in "
+                      f"{int((fell[:done] > 0).sum())} of {done} Monte Carlo runs (first: run "
+                      f"{int(np.flatnonzero(fell[:done])[0])}): its documented fallback was "
+                      "applied there. Fix: more iterations, starts nearer the reference, or "
+                      "looser bounds; the result's fallback_runs and fallback_steps count "
+                      "them.", ControllerFallbackWarning, stacklevel=2)
     if done < runs:
         partial = None if done == 0 else _result(
             plan, x0s[:done], finals[:done], None if kept is None else (kept[0][:done],
                                                                         kept[1][:done]),
-            sim, wall, seed)
+            sim, wall, seed, fell[:done])
         raise MonteCarloInterrupted(partial, done, runs)
-    return _result(plan, x0s, finals, kept, sim, wall, seed)
+    return _result(plan, x0s, finals, kept, sim, wall, seed, fell)
 
 
-def _result(plan, x0s, finals, kept, sim, wall, seed) -> MonteCarloResult:
+def _result(plan, x0s, finals, kept, sim, wall, seed, fell) -> MonteCarloResult:
     """The result of the runs ``x0s`` -> ``finals``: scores at the final states."""
     sys = plan.sys
     sc = plan.scores(finals, plan.rows[-1:])
@@ -190,21 +199,25 @@ def _result(plan, x0s, finals, kept, sim, wall, seed) -> MonteCarloResult:
         goal=plan.constant_reference, sim_seconds=sim,
         wall_seconds=time.perf_counter() - wall, backend=plan.rollout.backend, seed=seed,
         inputs=None if kept is None else kept[1], state_names=sys.state_names,
-        input_names=sys.input_names)
+        input_names=sys.input_names, fallback_runs=int((fell > 0).sum()),
+        fallback_steps=int(fell.sum()))
 
 
-def _monte_carlo_runs(plan, x0s, rng, kept, progress):
+def _monte_carlo_runs(plan, x0s, rng, kept, progress, fallbacks):
     """Run every x0 through the plan's rollout; (final states, rollout seconds, runs done).
-    With ``kept`` = (states, inputs) each run's time-major buffers are stored transposed.
+    With ``kept`` = (states, inputs) each run's time-major buffers are stored transposed;
+    ``fallbacks`` = (controller, counts) counts each run's fallback steps.
     Ctrl-C stops between runs: fewer runs are done than asked for."""
+    controller, fell = fallbacks
     X = np.empty((plan.n + 1, plan.sys.nstates))
     finals, sim, bar, done = np.empty_like(x0s), 0.0, None, 0
     drawing = False     # True while the bar is being made (a Ctrl-C may land there)
     try:
         for i, x0 in enumerate(x0s):
             started = time.perf_counter()
-            _, _, U, seconds = run(plan, x0, draw_noise(rng, plan.noise, plan.n), X,
+            _, M, U, seconds = run(plan, x0, draw_noise(rng, plan.noise, plan.n), X,
                                    label=f" {i} (x0 = {x0.tolist()})")
+            fell[i] = fallback_steps(controller, M).size
             sim += seconds
             finals[i] = X[-1]
             if kept is not None:

@@ -174,6 +174,12 @@ class SimulationResult:
     units : mapping of str to str
         The plant's units (``System.units``: ``{"x": "m", "kappa": "1/m"}``), read-only;
         the plots label states, inputs and errors with them.
+    fallbacks : int
+        Steps on which the controller applied its documented fallback instead of its
+        designed command (an MPC whose QP was not solved); 0 for a controller that never
+        falls back (:func:`flatctl.compile.fallback_index`).
+    first_fallback_time : float or None
+        t_k of the first such step (the command held on [t_k, t_k+1)), None when none.
 
     Examples
     --------
@@ -213,6 +219,8 @@ class SimulationResult:
     error_names: tuple[str, ...] = ()
     units: Mapping[str, str] = field(default_factory=dict)
     reference_names: tuple[str, ...] = ()
+    fallbacks: int = 0
+    first_fallback_time: float | None = None
 
     def __post_init__(self):
         object.__setattr__(self, "units", MappingProxyType(dict(self.units)))
@@ -306,12 +314,15 @@ class SimulationResult:
     def to_json(self) -> dict:
         """``final_state``, ``final_position_error``, ``final_heading_error``,
         ``converged`` (:attr:`converged`: true, false or null), ``steps``,
-        ``sim_seconds``; tracking runs add ``rms_error`` and ``final_error``."""
+        ``sim_seconds``, ``fallbacks`` and ``first_fallback_time``; tracking runs add
+        ``rms_error`` and ``final_error``."""
         out = {"final_state": self.final_state.tolist(),
                "final_position_error": _number(self.final_position_error),
                "final_heading_error": _number(self.final_heading_error),
                "converged": self.converged,
-               "steps": self.steps, "sim_seconds": float(self.sim_seconds)}
+               "steps": self.steps, "sim_seconds": float(self.sim_seconds),
+               "fallbacks": int(self.fallbacks),
+               "first_fallback_time": self.first_fallback_time}
         if self.tracking_error is not None:
             out["rms_error"] = _number(self.rms_error)
             out["final_error"] = self.tracking_error[:, -1].tolist()  # = final_error
@@ -330,6 +341,9 @@ class SimulationResult:
             rows.append(("RMS tracking error", f"{self.rms_error:.3g}"))
         if self.diagnostics:
             rows.append(("diagnostics", ", ".join(self.diagnostics)))
+        if self.fallbacks:
+            rows.append(("FALLBACKS", f"{self.fallbacks} of {self.steps} steps, first at t = "
+                         f"{self.first_fallback_time:g} s"))
         rows.append(("rollout", f"{self.sim_seconds:.3g} s ({self.backend})"))
         return rows
 
@@ -408,6 +422,10 @@ class MonteCarloResult:
     inputs: np.ndarray | None = None
     state_names: tuple[str, ...] = ()
     input_names: tuple[str, ...] = ()
+    #: runs on which the controller fell back on at least one step (see
+    #: :attr:`SimulationResult.fallbacks`), and fallback steps over all runs
+    fallback_runs: int = 0
+    fallback_steps: int = 0
 
     def __post_init__(self):
         for f in fields(self):
@@ -474,7 +492,9 @@ class MonteCarloResult:
                 "worst_position_error": _number(self.position_error[w]),
                 "worst_heading_error": _number(self.heading_error[w]),
                 "sim_seconds": float(self.sim_seconds),
-                "wall_seconds": float(self.wall_seconds)}
+                "wall_seconds": float(self.wall_seconds),
+                "fallback_runs": int(self.fallback_runs),
+                "fallback_steps": int(self.fallback_steps)}
 
     def _repr_html_(self) -> str:
         w = self.worst

@@ -29,7 +29,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..errors import ModelError, SimulationError
+from ..compile import fallback_index
+from ..errors import ControllerFallbackWarning, ModelError, SimulationError
 from . import _inputs as _setup
 from ._diagnostics import Scores, open_loop_columns, scores
 from ._results import SimulationResult
@@ -140,20 +141,26 @@ def run(plan: _Plan, x0, W, X=None, label: str = ""):
 
 
 # ---------------------------------------------------------------- public API
-def _warn_solver_fallbacks(controller, M: np.ndarray) -> None:
-    """A controller whose memory ends in the solver counters (an MPC) warns when a QP of
-    the run was not solved and the documented fallback input was applied."""
-    from ..trackers import COUNTERS
-    names = tuple(getattr(getattr(controller, "law", None), "memory_names", ()) or ())
-    if names[-3:] != COUNTERS or not M.shape[0] or M.shape[1] < 3:
-        return
-    fails = int(M[-1, -2])
-    if fails > 0:
-        warnings.warn(f"{fails} of {M.shape[0] - 1} QPs of the MPC were not solved within its "
-                      "iterations; those steps applied the fallback (the previous plan's "
-                      "input, within the bounds), and state bounds may not hold there. Fix: "
-                      "more iterations= (mpc_tracker), a start nearer the reference, or "
-                      "looser bounds.", RuntimeWarning, stacklevel=3)
+def fallback_steps(controller, M: np.ndarray) -> np.ndarray:
+    """The steps k (0 .. n-1) after which ``controller``'s fallback flag was set: the
+    steps that applied the fallback (memory rows M[k + 1])."""
+    index = fallback_index(controller) if controller is not None else None
+    if index is None or M.ndim != 2 or M.shape[0] < 2 or not 0 <= index < M.shape[1]:
+        return np.zeros(0, dtype=int)
+    return np.flatnonzero(M[1:, index] != 0)
+
+
+def warn_fallbacks(steps: np.ndarray, total: int, dt: float, what: str = "the run") -> None:
+    """One :class:`~flatctl.errors.ControllerFallbackWarning` for the fallback steps of a
+    run (nothing when there are none)."""
+    if steps.size:
+        warnings.warn(f"the controller fell back on {steps.size} of {total} steps of {what} "
+                      f"(first at t = {steps[0] * dt:g} s): its QP was not solved within its "
+                      "iterations and the documented fallback was applied there, so bounds "
+                      "and tracking may not hold. Fix: more iterations (mpc_tracker("
+                      "iterations=...), CLI --iterations), a start nearer the reference, less "
+                      "noise or looser bounds; res.fallbacks and res.first_fallback_time say "
+                      "where.", ControllerFallbackWarning, stacklevel=3)
 
 
 def simulate(sys, controller, x0, *, tf: float, dt: float, reference=None,
@@ -239,7 +246,8 @@ def simulate(sys, controller, x0, *, tf: float, dt: float, reference=None,
         applied = np.empty_like(U)
         np.add(U[:-1], W, out=applied[:-1])
         applied[-1] = applied[-2]
-    _warn_solver_fallbacks(controller, M)
+    fell = fallback_steps(controller, M)
+    warn_fallbacks(fell, plan.n, plan.dt)
     # the one transposition: time-major rollout buffers -> python-control's (n, nt)
     return SimulationResult(
         sys.name, plan.label, plan.times, X.T, U.T, applied.T, sys.state_names,
@@ -251,4 +259,6 @@ def simulate(sys, controller, x0, *, tf: float, dt: float, reference=None,
         noise_std=plan.noise, seed=seed, sim_seconds=seconds, build_seconds=plan.build_seconds,
         backend=plan.rollout.backend, diagnostics=sc.diagnostics,
         error_names=sc.error_names, units=sys.units,
-        reference_names=() if reference_rows is None else tuple(plan.names))
+        reference_names=() if reference_rows is None else tuple(plan.names),
+        fallbacks=int(fell.size),
+        first_fallback_time=float(plan.times[fell[0]]) if fell.size else None)

@@ -22,6 +22,7 @@ import numpy as np
 
 from .._version import __version__
 from ._results import CONVERGED_HEADING, CONVERGED_POSITION
+from ..errors import ControllerFallbackWarning
 from ._sweepjobs import STATUS
 
 __all__ = ["RUN_DIMS", "Runs", "dataset", "save_sweep", "sweep_summary", "warn_failures"]
@@ -42,6 +43,7 @@ class Runs:
                        "time_to_converge": nan(), "max_abs_u": nan(nu), "saturated": nan(nu),
                        "status": np.full(shape, STATUS["not_run"], np.int8),
                        "failed_step": np.full(shape, -1, np.int32),
+                       "fallbacks": np.zeros(shape, np.int32),
                        "error": np.full(shape, -1, np.int32)}
         self.output_names: tuple[str, ...] = ()
         self.messages: list[str] = []
@@ -112,6 +114,8 @@ def dataset(runs: Runs, m: dict):
             "flag_meanings": " ".join(STATUS)}),
         "failed_step": (run_dims, grid(a["failed_step"]), {
             "long_name": "first step with a non-finite state (-1: none)"}),
+        "fallbacks": (run_dims, grid(a["fallbacks"]), {
+            "long_name": "steps on which the controller applied its documented fallback"}),
         "error": (run_dims, grid(a["error"]), {
             "long_name": "index into the messages attribute (-1: none)"}),
     }
@@ -149,13 +153,25 @@ def _attrs(runs: Runs, m: dict) -> dict:
     }
 
 
+def _failed(status: np.ndarray) -> int:
+    """Runs that ran and failed (a run that never started is not run, not failed)."""
+    return int(((status != STATUS["ok"]) & (status != STATUS["not_run"])).sum())
+
+
 def warn_failures(ds) -> None:
-    bad = int((ds.status.values != STATUS["ok"]).sum())
+    bad = _failed(ds.status.values)
     if bad:
         messages = json.loads(ds.attrs["messages"])
         first = f" (first: {messages[0]})" if messages else ""
         warnings.warn(f"{bad} of {ds.status.size} sweep runs failed{first}; see the status, "
                       "failed_step and error variables.", RuntimeWarning, stacklevel=3)
+    fell = int((ds.fallbacks.values > 0).sum()) if "fallbacks" in ds else 0
+    if fell:
+        warnings.warn(f"the controller fell back on {int(ds.fallbacks.values.sum())} steps in "
+                      f"{fell} of {ds.status.size} sweep runs (its documented fallback was "
+                      "applied there); see the fallbacks variable. Fix: more iterations, "
+                      "starts nearer the reference, or looser bounds.",
+                      ControllerFallbackWarning, stacklevel=3)
 
 
 def sweep_summary(ds) -> dict:
@@ -174,7 +190,10 @@ def sweep_summary(ds) -> dict:
         row = {d: _plain(one[d].values) for d in [*pdims, *labels, "noise_std"]}
         row.update(runs=int(one.converged.size),
                    converged_fraction=float(one.converged.values.mean()),
-                   failed=int((one.status.values != STATUS["ok"]).sum()),
+                   failed=_failed(one.status.values),
+                   not_run=int((one.status.values == STATUS["not_run"]).sum()),
+                   fallback_runs=int((one.fallbacks.values > 0).sum())
+                   if "fallbacks" in one else 0,
                    time_to_converge_median=float(np.median(ttc)) if ttc.size else None,
                    time_to_converge_max=float(ttc.max()) if ttc.size else None,
                    max_abs_u={u: _reduce(np.max, one[f"max_abs_{u}"].values) for u in inputs},
@@ -187,6 +206,7 @@ def sweep_summary(ds) -> dict:
             "dims": {d: int(n) for d, n in ds.sizes.items()}, "runs": int(status.size),
             "status": {w: int((status == c).sum()) for w, c in STATUS.items()},
             "converged_fraction": float(ds.converged.values.mean()),
+            "fallback_runs": int((ds.fallbacks.values > 0).sum()) if "fallbacks" in ds else 0,
             "messages": json.loads(a["messages"]), "table": rows, "tf": a["tf"],
             "dt": a["dt"], "engine": a["engine"], "workers": a["workers"],
             "chunk_size": a["chunk_size"], "wall_seconds": a["wall_seconds"],

@@ -231,6 +231,7 @@ def run_seed(seed: int, start: int) -> np.random.SeedSequence:
 class _Built:
     plan: Any
     limits: tuple[tuple[float, float], ...]
+    fallback: int | None = None     # the controller's fallback flag in its memory
 
 
 _PLANS: OrderedDict = OrderedDict()
@@ -286,6 +287,7 @@ def built_plan(payload: Payload, p: int, q: int):
             return _failure(exc)
 
     def plan():
+        from ..compile import fallback_index
         made = _cached(_CONTROLLERS, (payload.token, p), controller)
         if isinstance(made, str):
             return made
@@ -294,7 +296,7 @@ def built_plan(payload: Payload, p: int, q: int):
                             reference=payload.reference, noise_std=payload.noise[q],
                             params=payload.plant_values[p], m0=None, backend=payload.backend)
             built.scores(payload.starts[:1], built.rows[:1])  # the diagnostics' C: built here
-            return _Built(built, input_limits(made, payload.system))
+            return _Built(built, input_limits(made, payload.system), fallback_index(made))
         except Exception as exc:  # a plan that cannot be built fails its runs, named
             return _failure(exc)
     return _cached(_PLANS, (payload.token, p, q), plan)
@@ -316,8 +318,8 @@ def empty_chunk(k: int, nx: int, nu: int, no: int, status: str = "not_run") -> d
             "output_errors": nan(k, no), "converged": np.zeros(k, bool),
             "time_to_converge": nan(k), "max_abs_u": nan(k, nu), "saturated": nan(k, nu),
             "status": np.full(k, STATUS[status], np.int8),
-            "failed_step": np.full(k, -1, np.int32), "messages": {}, "sim_seconds": 0.0,
-            "start_steps": 0, "output_names": ()}
+            "failed_step": np.full(k, -1, np.int32), "fallbacks": np.zeros(k, np.int32),
+            "messages": {}, "sim_seconds": 0.0, "start_steps": 0, "output_names": ()}
 
 
 def failed_chunk(payload: Payload, k: int, message: str) -> dict:
@@ -350,6 +352,8 @@ def run_chunk(payload: Payload, task: tuple[int, int, int, int, int]) -> dict:
             bad = plan.rollout.run(payload.starts[j], plan.m0, plan.per_step, W, X, M, U)
             out["sim_seconds"] += time.perf_counter() - started
             out["start_steps"] += n
+            if built.fallback is not None:
+                out["fallbacks"][i] = np.count_nonzero(M[1:, built.fallback])
             if bad is not None:
                 out["status"][i], out["failed_step"][i] = STATUS["non_finite"], bad
                 continue

@@ -104,6 +104,9 @@ class FeedbackLaw:
     step: sp.Symbol | None = None
     diagnostics: tuple[tuple[str, sp.Expr], ...] = ()
     sampling: tuple[tuple[str, float], ...] = ()
+    #: known values of (some of) the parameters, e.g. a model file's ``[parameters]``:
+    #: what :func:`flatctl.compile.compile_law` uses where a call passes none
+    values: tuple[tuple[str, float], ...] = field(default=(), compare=False)
     edge_inputs: Callable | None = field(default=None, compare=False, repr=False)
     flat_outputs: tuple[sp.Expr, ...] = ()
 
@@ -234,10 +237,16 @@ class FeedbackLaw:
         """
         checked = system.law(law)
         label = name or law_name_for(system.name)
-        return cls(label, system.states, (), system.parameters, system.input_names,
-                   tuple(checked[u] for u in system.inputs),
+        exprs = tuple(checked[u] for u in system.inputs)
+        diags = tuple((diagnostics or {}).items())
+        # the parameters the law (or its diagnostics) uses: it does not demand the others
+        used = set().union(*(e.free_symbols for e in (*exprs, *(d for _, d in diags))))
+        params = tuple(p for p in system.parameters if p in used)
+        values = tuple((p.name, system.values[p.name]) for p in params
+                       if p.name in system.values)
+        return cls(label, system.states, (), params, system.input_names, exprs,
                    (f"the law of {system.name!r} as given (no guards added)",),
-                   diagnostics=tuple((diagnostics or {}).items()))
+                   diagnostics=diags, values=values)
 
     def as_mapping(self) -> dict[str, sp.Expr]:
         """``{output name: expression}`` (what verify_lyapunov and System.law take)."""

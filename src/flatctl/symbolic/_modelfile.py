@@ -160,6 +160,9 @@ class ModelFile:
             self._check_contains_equilibrium(where)
         object.__setattr__(self, "params", check_parameter_values(
             self.system, self.assumptions, self.params, f"{where}: params"))
+        if self.params:      # the values travel with the system: plan, simulate, compile_law
+            object.__setattr__(self, "system", self.system.with_values(
+                {n: float(v) for n, v in self.params.items()}))
         if self.plan is not None:
             if not isinstance(self.plan, PlanSpec):
                 raise ModelError(f"{where}: plan must be a PlanSpec or None; got "
@@ -311,12 +314,18 @@ class ModelFile:
     @property
     def feedback_law(self) -> FeedbackLaw | None:
         """``[lyapunov.law]`` as a :class:`~flatctl.symbolic.FeedbackLaw` (a regulator in
-        the system's states and parameters, with V as its diagnostic): what
-        ``compile_law``, ``simulate`` and ``generate_c`` take. None without a law."""
+        the system's states and parameters, with V and ``position_error`` -- the distance
+        |x - x_eq| to the equilibrium -- as its diagnostics, and the file's parameter values
+        as its defaults): what ``compile_law``, ``simulate`` and ``generate_c`` take, from
+        Python as from the command line. None without a law."""
         if self.law is None:
             return None
-        return FeedbackLaw.from_mapping(self.system, self.law,
-                                        diagnostics=None if self.V is None else {"V": self.V})
+        eq = self.equilibrium or {s: sp.Integer(0) for s in self.system.states}
+        distance = sp.sqrt(sum((s - eq[s]) ** 2 for s in self.system.states))
+        diagnostics = {"position_error": distance}
+        if self.V is not None:
+            diagnostics = {"V": self.V, **diagnostics}
+        return FeedbackLaw.from_mapping(self.system, self.law, diagnostics=diagnostics)
 
     def __repr__(self) -> str:
         parts = [f"ModelFile({short(self.system.name, 40)!r}",

@@ -166,6 +166,11 @@ class System:
     units : mapping of str to str
         Units of state, input and parameter names (``{"kappa": "1/m"}``), for labels;
         empty by default. Not part of equality.
+    values : mapping of str to float
+        Known values of parameters (a model file's ``[parameters]``), read-only: planning,
+        simulation, compiled laws and trackers use them where a call passes none, so the
+        Python door and the command line give one answer. Empty by default. Not part of
+        equality (:meth:`with_values`).
     """
 
     name: str
@@ -175,6 +180,7 @@ class System:
     f: sp.ImmutableMatrix
     notes: tuple[str, ...] = field(default=(), compare=False)
     units: Mapping[str, str] = field(default_factory=Units, compare=False)
+    values: Mapping[str, float] = field(default_factory=dict, compare=False, repr=False)
     _by_name: Mapping[str, sp.Symbol] = field(init=False, repr=False, compare=False)
     #: the symbols an expression may use: (states and parameters, and inputs too)
     _allowed: tuple[frozenset, frozenset] = field(init=False, repr=False, compare=False)
@@ -321,8 +327,40 @@ class System:
                              f"({len(self.states)}, 1).")
         object.__setattr__(self, "_by_name", by_name)
         object.__setattr__(self, "units", check_units(self.units, by_name, repr(self.name)))
+        object.__setattr__(self, "values", self._checked_values(self.values))
         no_inputs = frozenset((*self.states, *self.parameters))
         object.__setattr__(self, "_allowed", (no_inputs, no_inputs | frozenset(self.inputs)))
+
+    def _checked_values(self, values) -> Mapping[str, float]:
+        from types import MappingProxyType
+        names = {p.name: p for p in self.parameters}
+        out = {}
+        for name, value in dict(values or {}).items():
+            if name not in names:
+                raise ModelError(f"values of {self.name!r} name {name!r}, which is not a "
+                                 f"parameter; parameters: {sorted(names)}.")
+            v = float(value)
+            if not (v == v and abs(v) != float("inf")) or (names[name].is_positive
+                                                           and v <= 0):
+                raise ModelError(f"the value of {name!r} of {self.name!r} must be a finite "
+                                 f"number{' > 0' if names[name].is_positive else ''}; got "
+                                 f"{value!r}.")
+            out[name] = v
+        return MappingProxyType(out)
+
+    def with_values(self, values: Mapping[str, object]) -> System:
+        """The same system with these parameter values known (see ``values``).
+
+        Examples
+        --------
+        >>> import sympy as sp
+        >>> sys = System.create("decay", ["x"], [], {"x": -sp.Symbol("k") * sp.Symbol("x")},
+        ...                     ["k"], positive=["k"])
+        >>> dict(sys.with_values({"k": 2}).values)
+        {'k': 2.0}
+        """
+        import dataclasses
+        return dataclasses.replace(self, values=values)
 
     # ------------------------------------------------------------------ access
     @property

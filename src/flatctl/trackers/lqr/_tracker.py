@@ -92,6 +92,8 @@ def tv_lqr_gains(sys: System, reference, Q, R, *, dt: float | None = None, times
         times = sample_times(reference, dt)
     times = np.asarray(times, dtype=float)
     h = uniform_step(times)
+    if params is None and len(np.ravel(reference.params)) != len(sys.parameters) and sys.values:
+        params = [sys.values[p.name] for p in sys.parameters]
     p = reference.params if params is None else np.asarray(params, dtype=float)
     X, U = reference.at(times)
     A, B = discrete_jacobians(sys, X, U, h, p)

@@ -27,7 +27,13 @@ import numpy as np
 
 from ..._c import find_compiler
 from ...compile import busy_error, rk4_function
-from ...errors import CallError, CodegenError, InputError, ModelError
+from ...errors import (
+    CallError,
+    CodegenError,
+    ControllerFallbackWarning,
+    InputError,
+    ModelError,
+)
 from ...symbolic import System, plain_number
 from .._common import check_reference, discrete_jacobians, uniform_step
 from ..lqr import riccati_gains
@@ -42,6 +48,8 @@ def _plant_params(sys: System, reference, params) -> tuple[float, ...]:
     """The plant's parameter values: ``params`` (a mapping by name or a sequence in
     ``sys.parameters`` order), else the reference's own; finite, one per parameter."""
     names = sys.parameter_names
+    if params is None and len(np.ravel(reference.params)) != len(names) and sys.values:
+        params = dict(sys.values)      # a reference without them: the system's own values
     if params is None:
         values = list(np.ravel(reference.params))
     elif isinstance(params, Mapping):
@@ -161,6 +169,7 @@ class MPCTracker:
         self._x, self._r, self._dt = np.zeros(n["nx"]), np.zeros(n["nr"]), np.zeros(1)
         self._u = np.zeros(n["nu"])
         self._mem = mem or (np.zeros(n["nm"]), np.zeros(n["nm"]))
+        self._status, self._warned = self.fallback_index, False
         if mem is None:
             self._phase, self._memory_set = 0, False
         self._buffers, self._runs = [], []
@@ -236,6 +245,7 @@ class MPCTracker:
         if not self._guard.acquire(False):
             raise busy_error(self)
         try:
+            self._warned = False
             if m0 is None:
                 self._memory_set = False
                 return
@@ -255,6 +265,12 @@ class MPCTracker:
     @property
     def memory(self) -> np.ndarray | None:
         return self._mem[self._phase].copy() if self._memory_set else None
+
+    @property
+    def fallback_index(self) -> int:
+        """The memory entry ``status``: 1 after a step whose QP was not solved (the
+        documented fallback was applied), 0 after a solved one."""
+        return len(self._law.memory) - len(COUNTERS)
 
     @property
     def counters(self) -> dict[str, int] | None:
@@ -302,6 +318,13 @@ class MPCTracker:
             self._dt[0] = self.dt
             self._runs[phase]()
             self._phase, self._memory_set = 1 - phase, True
+            if self._mem[1 - phase][self._status] != 0 and not self._warned:
+                self._warned = True      # once per trajectory (reset() re-arms it)
+                warnings.warn(f"the MPC's QP was not solved at this step (fails so far: "
+                              f"{int(self._mem[1 - phase][self._status + 1])}); it applied "
+                              "its documented fallback. Fix: more iterations= (mpc_tracker), "
+                              "a start nearer the reference, or looser bounds; .counters "
+                              "counts them.", ControllerFallbackWarning, stacklevel=2)
             return self._u.copy()
         finally:
             self._guard.release()
