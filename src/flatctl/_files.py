@@ -46,8 +46,8 @@ from pathlib import Path
 
 from .errors import FlatctlError, InputError, OutputExistsError
 
-__all__ = ["FORCE", "ensure_folder", "figure_bytes", "write_figure", "write_file",
-           "write_files"]
+__all__ = ["FORCE", "check_flag", "ensure_folder", "figure_bytes", "output_folder",
+           "write_figure", "write_file", "write_files"]
 
 #: What a file may hold: bytes as they are, text as UTF-8.
 Data = bytes | bytearray | memoryview | str
@@ -77,6 +77,35 @@ def _as_bytes(data: Data, path: Path) -> bytes:
         return bytes(data)
     raise InputError(f"Cannot write {str(path)!r}: expected text or bytes, got "
                      f"{type(data).__name__}. Fix: pass str or bytes.")
+
+
+def output_folder(folder, what: str = "directory") -> Path:
+    """``folder`` as a Path, checked: a str or os.PathLike naming a path (not bytes, not
+    empty, no NUL character) -- an InputError naming the value otherwise.
+
+    Examples
+    --------
+    >>> output_folder("c_out").name
+    'c_out'
+    """
+    if isinstance(folder, (bytes, bytearray)) or not isinstance(folder, (str, os.PathLike)):
+        raise InputError(f"{what} must be a path (str or os.PathLike); got "
+                         f"{type(folder).__name__} {folder!r:.40}. Fix: e.g. "
+                         f"{what}='c_out'.")
+    text = os.fspath(folder)
+    if isinstance(text, bytes) or not text or "\x00" in text:
+        raise InputError(f"{what} {text!r:.40} is not a usable path (empty, bytes or a NUL "
+                         f"character). Fix: e.g. {what}='c_out'.")
+    return Path(text)
+
+
+def check_flag(value, what: str = "force") -> bool:
+    """``value`` if it is a bool (numpy's too), else an InputError: a string such as "no"
+    is true in Python, so a flag that guards files takes True or False only."""
+    if isinstance(value, bool) or type(value).__name__ == "bool_":
+        return bool(value)
+    raise InputError(f"{what} must be True or False; got {type(value).__name__} {value!r:.40}. "
+                     f"Fix: {what}=True (overwrite) or {what}=False.")
 
 
 def ensure_folder(folder) -> Path:

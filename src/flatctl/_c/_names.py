@@ -7,6 +7,15 @@ the include guard ``FLATCTL_NAME_H`` and file-local helpers ``NAME_*``. A name i
 when any of these
 
 - is a C99/C11/C23 or C++ keyword;
+- is a macro of a header the generated C includes (<float.h>, <math.h>, <stdint.h>,
+  <string.h>, the self-test's <stdio.h>) or that a program beside it commonly includes
+  (<signal.h>, <locale.h>, <errno.h> with POSIX's E* codes), as glibc, newlib and
+  avr-libc define them, or a compiler's predefined macro (``linux``, ``unix`` in GNU
+  modes): :data:`flatctl._c._header_macros.HEADER_MACROS`, built from the headers
+  themselves by ``tools/header_macros.py``;
+- is a target name CMake reserves (``all``, ``clean``, ``help``, ``install``, ``test``,
+  ``package``, ``depend``, ...) for NAME, NAME_test or NAME_selftest, or ``m`` (the kit
+  links each controller to libm as ``m``);
 - is a name of the C99/C11 standard library (every header, the ``f``/``l`` variants of
   libm), a common POSIX or BSD name (``read``, ``index``, ``y0``, ``gamma``, ...) or an
   Arduino core name (PlatformIO builds the kit with it: ``min``, ``map``, ``delay``);
@@ -36,6 +45,7 @@ from __future__ import annotations
 import re
 
 from ..errors import CodegenError
+from ._header_macros import HEADER_MACROS
 
 __all__ = ["DERIVED_SUFFIXES", "MAX_NAME", "check_identifier", "include_guard"]
 
@@ -139,6 +149,15 @@ shiftOut Serial String HIGH LOW INPUT OUTPUT INPUT_PULLUP LED_BUILTIN PI HALF_PI
 DEG_TO_RAD RAD_TO_DEG EULER
 """.split())  # noqa: SIM905
 
+#: Target names CMake reserves (Makefile, Ninja and Visual Studio generators; the kit's
+#: add_library(NAME ...) would clash), and ``m``: the kit links every controller to libm
+#: as ``m``, so a controller named m would link to itself.
+_CMAKE = frozenset("""
+all clean help install test package package_source depend edit_cache rebuild_cache
+list_install_components install_strip install_local ALL_BUILD ZERO_CHECK RUN_TESTS INSTALL
+PACKAGE m
+""".split())  # noqa: SIM905
+
 #: Name spaces the C standard reserves for future library names with external linkage.
 _FUTURE = (
     (re.compile(r"^(is|to)[a-z]"), "C99 7.26.2 / C11 7.31.2 (<ctype.h>, <wctype.h>)"),
@@ -170,13 +189,18 @@ def include_guard(name: str) -> str:
 
 
 def _suggest(name: str) -> str:
-    return f"e.g. 'my_{name}'" if len(name) + 3 <= MAX_NAME else "e.g. 'pose_controller'"
+    return (f"e.g. 'ctl_{name.lower()}'" if len(name) + 4 <= MAX_NAME
+            else "e.g. 'pose_controller'")
 
 
 def _reserved(ident: str) -> str | None:
     """Why ``ident`` is reserved (a phrase), or None."""
     if ident in _KEYWORDS:
         return "a C or C++ keyword"
+    if ident in HEADER_MACROS:
+        return ("a macro of the C headers the generated C or a program beside it includes "
+                "(<math.h>, <float.h>, <stdint.h>, <string.h>, <stdio.h>, <signal.h>, "
+                "<locale.h>, <errno.h>, or the compiler's own)")
     if ident in _LIBC:
         return "a name of the C standard library"
     if ident in _POSIX:
@@ -231,6 +255,11 @@ def check_identifier(name: object, what: str = "name", *, derived: bool = True) 
     if low.startswith("casadi"):
         raise CodegenError(f"{name!r} cannot be the {what}: names starting with 'casadi' are "
                            "CasADi's own symbols. Fix: choose another, e.g. 'pose_controller'.")
+    targets = [t for t in (name, name + "_test", name + "_selftest") if t in _CMAKE]
+    if targets:
+        raise CodegenError(f"{name!r} cannot be the {what}: the kit's CMake target "
+                           f"{targets[0]!r} is a name CMake reserves or the kit's link to "
+                           f"libm ('m'). Fix: a prefix, {_suggest(name)}.")
     derived_names = [name, *(name + s for s in DERIVED_SUFFIXES)]
     derived_names += [(name + s).upper() for s in _MACRO_SUFFIXES]
     for ident in derived_names:

@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING
 
 from ..errors import ModelError
 from ._common import OFF, UsageError, emit, load_system_arg, parse_floats, parse_limit
-from ._edges import HelpFormatter, check_output_dir, refuse_inapplicable
+from ._edges import HelpFormatter, check_output_dir, outputs_complete, refuse_inapplicable
 from ._laws import LAW_OPTIONS, LawContext, add_law_options, c_name, choose_law
 from ._laws import pole_sets
 from ._params import resolve_params
@@ -199,6 +199,7 @@ def cmd_codegen(args) -> int:
             raise UsageError(f"codegen takes 'pose', 'tracker' or a model file FILE.toml; got "
                              f"the built-in model {args.target!r}.")
         outcome = _file_outcome(args, sys_, model)
+    outputs_complete()          # the files are written (and checked): Ctrl-C is ignored now
     emit(outcome.to_json(), outcome.report(), args.json)
     return outcome.exit_code
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from fractions import Fraction
 from pathlib import Path
 
@@ -49,10 +50,22 @@ def emit(data: dict, text: str, as_json: bool) -> None:
         print(text)
 
 
+#: A decimal number as the command line takes it: no underscores (Python's float reads
+#: "1_0" as 10), no hexadecimal, no "inf"/"nan" words (those are refused as non-finite).
+_DECIMAL = re.compile(r"^\s*[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?\s*$")
+
+
 def parse_floats(text: str, what: str, count: int | None = None) -> list[float]:
-    """``"0,0,-1.5708"`` -> floats (finite), checking the count."""
+    """``"0,0,-1.5708"`` -> floats (finite, decimal notation), checking the count."""
+    parts = text.split(",")
+    bad = [t for t in parts if not _DECIMAL.match(t) and t.strip().lower().lstrip("+-")
+           not in ("inf", "infinity", "nan")]
+    if bad:
+        raise UsageError(f"{what}: expected comma-separated decimal numbers like 0,0,-1.5708; "
+                         f"got {text!r} ({bad[0].strip()!r} is not one: no underscores or "
+                         "hexadecimal).")
     try:
-        values = [float(t) for t in text.split(",")]
+        values = [float(t) for t in parts]
     except ValueError:
         raise UsageError(f"{what}: expected comma-separated numbers like 0,0,-1.5708; got "
                          f"{text!r}.") from None

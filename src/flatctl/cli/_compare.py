@@ -24,7 +24,8 @@ from ..errors import ControllerFallbackWarning
 from ._common import EXIT_FAILED, EXIT_OK, UsageError, emit, load_system_arg
 from ._edges import check_output_file, warn
 from ._laws import pole_sets
-from ._trackers import diagonal_weights, input_bounds
+from ..sim import MAX_STEPS
+from ._trackers import check_horizon, diagonal_weights, input_bounds
 
 __all__ = ["cmd_compare", "default_poles", "register"]
 
@@ -108,6 +109,14 @@ def cmd_compare(args) -> int:
                              f"section (the reference); got {args.target!r}. Fix: add [plan] "
                              "with x0, xf, bounds, N (and tf).")
         sys_, ref, bounds, extra, params, q, r = _model_file(args, sys_, model)
+    check_horizon(args.horizon, args.dt, ref.tf)
+    steps = int(ref.tf / args.dt + 1e-9) + 1
+    runs = args.seeds * (len(extra) + 3)        # open loop, the extras, TV-LQR, MPC
+    if runs * steps > MAX_STEPS:
+        raise UsageError(f"--seeds {args.seeds} would simulate {runs * steps:.3g} steps "
+                         f"({runs} runs of {steps}; limit MAX_STEPS = {MAX_STEPS:.0e}, hours of "
+                         f"MPC steps). Fix: at most --seeds "
+                         f"{max(1, MAX_STEPS // (steps * (len(extra) + 3)))}.")
     Q = diagonal_weights(args.Q if args.Q is not None else q, sys_.nstates, "--Q")
     R = diagonal_weights(args.R if args.R is not None else r, sys_.ninputs, "--R")
     trackers = {"open loop": None, **extra,

@@ -29,7 +29,7 @@ from ._common import UsageError
 
 __all__ = ["EXIT_INTERRUPTED", "FIGURE_SUFFIXES", "HelpFormatter", "check_output_dir",
            "check_output_file", "cli_spelling", "given", "os_error_message",
-           "refuse_inapplicable", "warn"]
+           "outputs_complete", "probe_writable", "refuse_inapplicable", "warn"]
 
 #: Exit status after Ctrl-C (128 + SIGINT, the shell's convention).
 EXIT_INTERRUPTED = 130
@@ -99,6 +99,16 @@ def refuse_inapplicable(args: argparse.Namespace, allowed: Iterable[str], label:
                      + (f" ({label} takes {takes})." if takes else "."))
 
 
+def outputs_complete() -> None:
+    """Every output of the command is written: a Ctrl-C from here on changes nothing, so
+    it is ignored while the report is printed (the command exits 0 with its report, not
+    130 after it). Only in the main thread, where signals arrive."""
+    import signal
+    import threading
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 # ---------------------------------------------------------------- files
 def _writable_dir(directory: Path) -> Path | None:
     """The nearest existing ancestor of ``directory`` (itself included) when it is a
@@ -113,18 +123,37 @@ def _writable_dir(directory: Path) -> Path | None:
     return here
 
 
-def check_output_file(path: str | None, *, force: bool, what: str = "--plot") -> None:
-    """Before any work: ``path`` is a .png/.pdf file name (not a directory) in a folder we
-    can write, and does not exist unless ``force``."""
+def probe_writable(folder: Path, what: str, path: str) -> None:
+    """Prove that files can be written in the existing ``folder``: create a temporary file
+    there and remove it (permission bits alone do not tell: a read-only mount, /proc, a
+    full disk). A UsageError names the folder and why, before any work."""
+    import tempfile
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".flatctl-probe-", dir=folder)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise UsageError(f"{what} {path!r}: the folder {str(folder)!r} cannot be written "
+                         f"({exc.strerror or exc}); nothing was run. Fix: choose a writable "
+                         "folder.") from None
+
+
+def check_output_file(path: str | None, *, force: bool, what: str = "--plot",
+                      suffixes: tuple[str, ...] = FIGURE_SUFFIXES) -> None:
+    """Before any work: ``path`` is a file name with one of ``suffixes`` (not a directory)
+    in a folder that a file can really be written in, and does not exist unless
+    ``force``."""
     if path is None:
         return
     p = Path(path)
     if p.is_dir():
         raise UsageError(f"{what} {path!r} is a directory; {what} takes a file name. Fix: "
-                         f"e.g. {what} {os.path.join(path, 'figure.png')}.")
-    if p.suffix.lower() not in FIGURE_SUFFIXES:
-        raise UsageError(f"{what} {path!r} must end in .png or .pdf (the figure's format). "
-                         "Fix: e.g. figure.png.")
+                         f"e.g. {what} {os.path.join(path, 'figure' + suffixes[0])}.")
+    if p.suffix.lower() not in suffixes:
+        kinds = " or ".join(suffixes)
+        raise UsageError(f"{what} {path!r} must end in {kinds} (the file's format). "
+                         f"Fix: e.g. {'figure' if suffixes == FIGURE_SUFFIXES else 'results'}"
+                         f"{suffixes[0]}.")
     if p.exists() and not force:
         raise UsageError(f"{what} {path!r} exists; nothing was run. Fix: pass --force to "
                          "overwrite it, or choose another file name.")
@@ -138,6 +167,7 @@ def check_output_file(path: str | None, *, force: bool, what: str = "--plot") ->
     if not os.access(parent, os.W_OK | os.X_OK):
         raise UsageError(f"{what} {path!r}: the folder {str(parent)!r} is not writable "
                          "(permission denied). Fix: choose a writable folder.")
+    probe_writable(parent, what, path)
 
 
 def check_output_dir(path: str, what: str = "--out") -> None:
@@ -146,10 +176,12 @@ def check_output_dir(path: str, what: str = "--out") -> None:
     if p.exists() and not p.is_dir():
         raise UsageError(f"{what} {path!r} is a file, not a directory. Fix: give a directory "
                          "(it is created if missing).")
-    if _writable_dir(p) is None:
+    here = _writable_dir(p)
+    if here is None:
         raise UsageError(f"{what} {path!r} cannot be created or written (permission denied, "
                          "or a part of the path is a file). Fix: choose a writable "
                          "directory.")
+    probe_writable(here, what, path)
 
 
 def os_error_message(exc: OSError) -> str:

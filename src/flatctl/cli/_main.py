@@ -16,7 +16,9 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
 import sys
+import threading
 from collections.abc import Callable, Sequence
 
 from .._version import __version__
@@ -210,6 +212,22 @@ def _error(parser, command: str, message: str) -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``flatctl`` console script; returns the exit status."""
+    handler = _sigint_handler()
+    try:
+        return _main(argv)
+    finally:        # a command that finished its outputs ignored Ctrl-C: undo that
+        if handler is not None:
+            signal.signal(signal.SIGINT, handler)
+
+
+def _sigint_handler():
+    """The current SIGINT handler (main thread only), to restore after the command."""
+    if threading.current_thread() is not threading.main_thread():
+        return None
+    return signal.getsignal(signal.SIGINT)
+
+
+def _main(argv: Sequence[str] | None) -> int:
     command = None
     try:
         parser = build_parser()

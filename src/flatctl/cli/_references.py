@@ -22,11 +22,38 @@ from ._common import UsageError
 from ._edges import warn
 from ._params import require_params
 
-__all__ = ["MAX_REFERENCE_BYTES", "Built", "LawContext", "LawSpec", "planned_reference",
-           "read_reference"]
+__all__ = ["MAX_JSON_DEPTH", "MAX_REFERENCE_BYTES", "Built", "LawContext", "LawSpec",
+           "planned_reference", "read_reference"]
 
 #: Largest reference document --reference reads (a plan of N = 10 000 is about 2 MB).
 MAX_REFERENCE_BYTES = 64 * 1024**2
+#: Deepest nesting of brackets a --reference document may have (a plan's is 4).
+MAX_JSON_DEPTH = 32
+
+
+def _json_depth(text: str) -> int:
+    """The deepest nesting of [ and { outside strings (stops counting past the limit)."""
+    depth = deepest = 0
+    in_string = escaped = False
+    for ch in text:
+        if in_string:
+            if escaped:
+                escaped = False
+            elif ch == "\\":
+                escaped = True
+            elif ch == '"':
+                in_string = False
+        elif ch == '"':
+            in_string = True
+        elif ch in "[{":
+            depth += 1
+            if depth > deepest:
+                deepest = depth
+                if deepest > MAX_JSON_DEPTH:
+                    return deepest
+        elif ch in "]}":
+            depth -= 1
+    return deepest
 
 
 @dataclass(frozen=True)
@@ -95,8 +122,14 @@ def read_reference(path: str, system, values, command: str):
         raise UsageError(f"--reference {path!r} is larger than {MAX_REFERENCE_BYTES} bytes; a "
                          "plan document is far smaller. Fix: check the path.")
     try:
-        data = json.loads(raw.decode("utf-8-sig"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        text = raw.decode("utf-8-sig")
+        depth = _json_depth(text)
+        if depth > MAX_JSON_DEPTH:
+            raise UsageError(f"--reference {path!r} nests brackets more than {MAX_JSON_DEPTH} "
+                             "levels deep; a plan document nests 4. Fix: give the output of "
+                             "'flatctl plan FILE --json'.")
+        data = json.loads(text)
+    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
         where = f" (line {exc.lineno}, column {exc.colno})" \
             if isinstance(exc, json.JSONDecodeError) else ""
         raise UsageError(f"--reference {path!r} is not a JSON document{where}. Fix: give the "

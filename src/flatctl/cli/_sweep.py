@@ -22,7 +22,13 @@ from typing import Any
 
 from ..errors import ControllerFallbackWarning
 from ._common import EXIT_OK, EXIT_REFUTED, UsageError, emit, load_system_arg, parse_floats
-from ._edges import EXIT_INTERRUPTED, HelpFormatter, warn
+from ._edges import (
+    EXIT_INTERRUPTED,
+    HelpFormatter,
+    check_output_file,
+    outputs_complete,
+    warn,
+)
 from ._laws import LawContext, add_law_options, choose_law, planned_reference, read_reference
 from ._params import resolve_params
 
@@ -179,6 +185,7 @@ def _check(args) -> None:
         if not (out.parent if str(out.parent) else Path(".")).is_dir():
             raise UsageError(f"--out {args.out!r}: its folder does not exist. Fix: create it "
                              "first.")
+        check_output_file(args.out, force=args.force, what="--out", suffixes=(".nc",))
     if args.force and args.out is None:
         raise UsageError("--force lets --out overwrite its file; no --out is given. Fix: "
                          "drop --force.")
@@ -235,7 +242,7 @@ def cmd_sweep(args) -> int:
             warnings.filterwarnings("ignore", "[0-9]+ of [0-9]+ sweep runs failed")
             warnings.simplefilter("ignore", ControllerFallbackWarning)
             ds = sweep(sys_, controller, starts=starts, params=params or None,
-                       seeds=list(range(args.seed, args.seed + args.seeds)),
+                       seeds=range(args.seed, args.seed + args.seeds),
                        noise_std=noise, tf=tf if args.tf is None else args.tf, dt=args.dt,
                        reference=reference, scheduler=scheduler, workers=args.workers,
                        chunk_size=args.chunk_size, progress=False if args.json else None)
@@ -247,6 +254,7 @@ def cmd_sweep(args) -> int:
         return EXIT_INTERRUPTED
     if args.out is not None:
         save_sweep(ds, args.out, force=args.force)
+    outputs_complete()          # every run done and saved: Ctrl-C is ignored now
     summary = {**sweep_summary(ds), "out": args.out}
     emit(summary, _report(summary, args.out), args.json)
     failed = summary["runs"] - summary["status"]["ok"]

@@ -19,7 +19,8 @@ from ._common import UsageError, parse_floats
 from ._references import Built, LawContext, LawSpec, planned_reference, read_reference
 from ._params import require_params
 
-__all__ = ["TRACKER_LAWS", "add_tracker_options", "diagonal_weights", "input_bounds"]
+__all__ = ["TRACKER_LAWS", "add_tracker_options", "check_horizon", "diagonal_weights",
+           "input_bounds"]
 
 
 def diagonal_weights(text, n: int, flag: str) -> list[float]:
@@ -48,6 +49,19 @@ def _setup(ctx: LawContext):
     return sys_, reference, plant, bounds, Q, R, float(getattr(args, "dt", 0.1) or 0.1)
 
 
+def check_horizon(N: int, dt: float, tf: float) -> None:
+    """``--horizon`` within the MPC's cap and within the reference it follows."""
+    from ..trackers.mpc import MAX_HORIZON
+    if N > MAX_HORIZON:
+        raise UsageError(f"--horizon {N} is beyond the MPC's cap of {MAX_HORIZON} steps (its "
+                         f"pieces and C grow with the horizon). Fix: --horizon <= {MAX_HORIZON}, "
+                         "e.g. --horizon 20, or a coarser --dt.")
+    if N * dt > tf * (1 + 1e-9):
+        raise UsageError(f"--horizon {N} at --dt {dt:g} looks {N * dt:g} s ahead, beyond the "
+                         f"reference's {tf:g} s. Fix: at most --horizon "
+                         f"{max(1, int(tf / dt + 1e-9))}, or a longer reference.")
+
+
 def input_bounds(sys_, bounds: dict) -> dict:
     """The input entries of a plan's bounds (what a law that clips can honour)."""
     return {k: v for k, v in bounds.items() if k in sys_.input_names}
@@ -69,6 +83,7 @@ def _mpc(ctx: LawContext) -> Built:
     if given is not None and given < 1:   # never read 0 as "the default"
         raise UsageError(f"--horizon must be >= 1 (steps); got {given}. Fix: e.g. --horizon 20.")
     N = 20 if given is None else int(given)
+    check_horizon(N, dt, reference.tf)
     iterations = getattr(ctx.args, "iterations", None)
     if iterations is not None and not 1 <= iterations <= 100:
         raise UsageError(f"--iterations must be in 1..100 (interior-point iterations per QP); "

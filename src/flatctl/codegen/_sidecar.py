@@ -9,13 +9,16 @@ verifier share this module's constants and readers.
 
 from __future__ import annotations
 
+import hashlib
 import json
+import warnings
 from pathlib import Path
 
-from ..errors import CodegenError
+from .._c import PRECISIONS, check_identifier
+from ..errors import CodegenError, FlatctlWarning
 
 __all__ = ["ATOL", "FLOAT_RANGE_TOL", "RTOL", "SIDECAR_FORMAT", "check_matching",
-           "read_sidecar", "sidecars_in", "targets"]
+           "read_sidecar", "sidecars_in", "targets", "validate_sidecar"]
 
 #: C vs Python agreement in double: |c - p| <= ATOL + RTOL*|p|. Both paths round
 #: differently (operation order, libm vs numpy); observed differences are ~1e-15.
@@ -34,17 +37,63 @@ def targets(directory: Path, name: str) -> tuple[Path, Path, Path, Path]:
     return c, h, t, j
 
 
+def _digest(path: Path) -> str | None:
+    if path.is_symlink() or not path.is_file():
+        return None
+    try:
+        return hashlib.sha256(path.read_bytes()).hexdigest()
+    except OSError:
+        return None
+
+
+def validate_sidecar(directory: Path, data: dict) -> str | None:
+    """Why the sidecar ``data`` in ``directory`` cannot describe a controller to the kit
+    (None: it can): its name passes the C-name check and is its file's stem, its
+    precision is known, its NAME.c and NAME.h are regular files whose SHA-256 it
+    records, and its README section renders from checked fields."""
+    from ._kit_readme import readme_from_sidecar
+    name = data.get("name")
+    try:
+        check_identifier(name)
+    except CodegenError as exc:
+        return f"its name: {exc}"
+    if data.get("precision") not in PRECISIONS:
+        return (f"its precision {str(data.get('precision'))[:20]!r} is not one of "
+                f"{sorted(PRECISIONS)}")
+    recorded = data.get("sha256")
+    for path in targets(Path(directory), name)[:2]:
+        digest = _digest(path)
+        if digest is None:
+            return f"{path.name} is missing or not a regular file"
+        if not isinstance(recorded, dict) or recorded.get(path.name) != digest:
+            return f"{path.name} is not the file its sidecar records (SHA-256)"
+    try:
+        readme_from_sidecar(data)
+    except (CodegenError, AttributeError, TypeError, ValueError) as exc:
+        return f"a field is not of its kind ({exc})"
+    return None
+
+
 def sidecars_in(directory: Path) -> list[dict]:
-    """Every flatctl sidecar in ``directory`` (sorted by name); other JSON is ignored."""
+    """Every valid flatctl sidecar in ``directory`` (sorted by name): other JSON is
+    ignored; a sidecar of flatctl's format that does not validate
+    (:func:`validate_sidecar`) is named in a warning and left out."""
     found = []
     for path in sorted(Path(directory).glob("*.json")):
         try:
             data = json.loads(path.read_text())
-        except (json.JSONDecodeError, UnicodeDecodeError, OSError):
+        except (json.JSONDecodeError, UnicodeDecodeError, OSError, RecursionError):
             continue
-        if isinstance(data, dict) and data.get("format") == SIDECAR_FORMAT and \
-                path.stem == data.get("name"):
-            found.append(data)
+        if not (isinstance(data, dict) and data.get("format") == SIDECAR_FORMAT):
+            continue
+        problem = ("its name is not its file's stem" if path.stem != data.get("name")
+                   else validate_sidecar(directory, data))
+        if problem is not None:
+            warnings.warn(f"{path.name} is left out of the folder's build kit: {problem}. "
+                          "Fix: regenerate that controller with flatctl, or remove the "
+                          "file.", FlatctlWarning, stacklevel=3)
+            continue
+        found.append(data)
     return found
 
 

@@ -262,24 +262,6 @@ def _selftest(entry: SolverEntry, name: str) -> str:
 
 
 # ---------------------------------------------------------------- writer
-def _readme(entry: SolverEntry, kind: str, name: str) -> str:
-    up = name.upper()
-    lines = [f"## {name} ({kind}, double)", "",
-             f"Files: `{name}.c`, `{name}.h` (the API), `{name}_test.c` (self-test), "
-             f"`{name}.json`. Build: `cc -std=c99 -O2 -c {name}.c`, link `-lm`.", "", "```c",
-             *(p + ";" for p in _prototypes(name)), f"int {name}_selftest(void);", "```", "",
-             f"{entry.doc[0].rstrip(',')} (dt = {entry.dt} s). Call "
-             f"`{name}_init_from_ref(&s, ref)` once, then `{name}_step(&s, x, ref, dt, u)` "
-             "every sample with the reference row of that sample (the controller's "
-             "`reference_rows` in Python).", "",
-             "Return codes:", ""]
-    lines += [f"- `{up}_{s}` = {v}: {d}" for s, v, d in SOLVER_CODES]
-    lines += ["", "On an input error u = 0 and the carried state is unchanged; on "
-              f"`{up}_ERR_SOLVER` u is the fallback (the previous plan's input, within the "
-              "bounds). Stack only, no heap, no globals.", ""]
-    return "\n".join(lines)
-
-
 def write_solver_c(controller, entry: SolverEntry, directory, name: str, force: bool,
                    precision: str) -> CodegenResult:
     """Write the solver step's C files, sidecar and kit (see the module)."""
@@ -305,8 +287,7 @@ def write_solver_c(controller, entry: SolverEntry, directory, name: str, force: 
                "sizes": dict(entry.step.sizes), "shift_pairs": [], "numerical_limits": {},
                "float_estimate": None,
                "sha256": {p.name: hashlib.sha256(t.encode()).hexdigest()
-                          for p, t in zip(paths, texts)},
-               "readme": _readme(entry, spec["kind"], name)}
+                          for p, t in zip(paths, texts)}}
     texts.append(json.dumps(sidecar, indent=2, allow_nan=False) + "\n")
     ensure_folder(directory)
     # all the files or none (checked first, temp + fsync + rename, links never followed)

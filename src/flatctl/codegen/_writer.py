@@ -42,13 +42,13 @@ from .._c import (
     include_guard,
     precision_of,
 )
-from .._files import ensure_folder, write_files
+from .._files import check_flag, ensure_folder, output_folder, write_files
 from .._version import __version__
 from ..compile import casadi_function, generic_function, SolverEntry
 from ..errors import CodegenError, OutputExistsError
 from . import _templates as ct
 from ._entries import Entry, c_entries, target_entries
-from ._kit import c_conflicts, kit_files, kit_owned, readme_section
+from ._kit import c_conflicts, kit_files, kit_owned
 from ._limits import float_estimate, numerical_limits, shift_pairs
 from ._reports import CodegenResult
 from ._selftest import selftest_source
@@ -251,7 +251,6 @@ def _sidecar(controller, ents, consts, name: str, prec: Precision, entry_pairs, 
                              for e in ents],
             "shift_pairs": [list(p) for p in pairs], "numerical_limits": limits,
             "float_estimate": estimate, "sha256": sha256}
-    data["readme"] = readme_section(data, consts, [e.law for e in ents])
     return data
 
 
@@ -296,7 +295,8 @@ def generate_c(controller, directory, name: str = "controller", force: bool = Fa
         A file exists (or a link, a dangling one too) and ``force`` is False (also a
         ``FileExistsError``).
     InputError
-        The files cannot be written (a full disk, a read-only folder): none of them stays.
+        The files cannot be written (a full disk, a read-only folder): none of them stays;
+        ``directory`` is not a path (bytes, a NUL character) or ``force`` not a bool.
 
     Examples
     --------
@@ -305,6 +305,7 @@ def generate_c(controller, directory, name: str = "controller", force: bool = Fa
     >>> out.entry_points  # doctest: +SKIP
     ('pose_controller',)
     """
+    directory, force = output_folder(directory), check_flag(force)
     listed = target_entries(controller)
     if isinstance(listed[0], SolverEntry):      # a solver step: its pieces and loop
         return write_solver_c(controller, listed[0], directory, name, force, precision)

@@ -20,6 +20,7 @@ import numpy as np
 import sympy as sp
 
 from ..errors import InputError, ModelError
+from ._inputs import MAX_RESULT_BYTES
 
 __all__ = ["Box", "StartSet", "box_of", "box_starts", "grid_starts", "level_function",
            "sublevel_starts"]
@@ -177,6 +178,7 @@ def grid_starts(sys, axes: Mapping, *, center=None) -> StartSet:
     for n, spec in axes.items():
         values[n] = _axis(spec, f"grid axis {n!r}")
     order = [n for n in names if n in values]
+    _count(math.prod(values[n].size for n in order), sys.nstates)   # before the mesh
     mesh = np.meshgrid(*[values[n] for n in order], indexing="ij")
     states = np.tile(base, (mesh[0].size, 1))
     for n, m in zip(order, mesh):
@@ -191,7 +193,7 @@ def _axis(spec, what: str) -> np.ndarray:
         if count < 1 or not (math.isfinite(lo) and math.isfinite(hi)):
             raise InputError(f"{what}: (lo, hi, count) needs finite ends and count >= 1; got "
                              f"{spec!r}.")
-        return np.linspace(lo, hi, count)
+        return np.linspace(lo, hi, _count(count))
     arr = _floats(spec, np.size(spec), what, ("values",))
     if arr.size == 0:
         raise InputError(f"{what} has no values. Fix: (lo, hi, count) or a list of values.")
@@ -211,14 +213,20 @@ def box_starts(sys, box, n: int, *, seed: int = 0, center=None,
     ((4, 3), True, [0.0, 0.0, 0.0, 0.0])
     """
     b = box_of(sys, box, center, periodic)
-    count = _count(n)
+    count = _count(n, sys.nstates)
     states = np.random.default_rng(seed).uniform(b.lo, b.hi, (count, sys.nstates))
     return StartSet(states, sys.state_names, "box", {"box": b.to_json(), "seed": seed})
 
 
-def _count(n) -> int:
+def _count(n, nx: int = 1) -> int:
+    """The number of starts, checked: an integer >= 1 whose states fit in memory."""
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
         raise InputError(f"The number of starts must be an integer >= 1; got {n!r}.")
+    size = int(n) * nx * 8
+    if size > MAX_RESULT_BYTES:
+        raise InputError(f"{int(n)} starts of {nx} states need {size / 2**30:.1f} GiB (limit "
+                         f"MAX_RESULT_BYTES = {MAX_RESULT_BYTES / 2**30:.0f} GiB). Fix: at most "
+                         f"{MAX_RESULT_BYTES // (8 * nx)} starts (CLI: --starts).")
     return int(n)
 
 
@@ -317,7 +325,7 @@ def sublevel_starts(sys, V, level: float, box, n: int, *, seed: int = 0, center=
     (True, 50)
     """
     b = box_of(sys, box, center, periodic)
-    count = _count(n)
+    count = _count(n, sys.nstates)
     fn, what = level_function(sys, V, center=b.center, controller=controller,
                               periodic=b.periodic, periods=_periods(b))
     rng = np.random.default_rng(seed)

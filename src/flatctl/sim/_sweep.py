@@ -145,6 +145,29 @@ def _split(sets, sys, factory):
     return out
 
 
+def _count(values) -> int | None:
+    """len(values) without materializing a range or generator (None: unknown)."""
+    try:
+        return len(values)
+    except TypeError:
+        return None
+
+
+def _job_size(params, seeds, noise_std, starts) -> int:
+    """The runs of a sweep, counted before any list of them is made."""
+    if params is None:
+        sets = 1
+    elif isinstance(params, Mapping):
+        sets = math.prod(_count(v) or 1 for v in params.values()
+                         if isinstance(v, (list, tuple, np.ndarray)))
+    else:
+        sets = _count(params) or 1
+    n_seeds = int(seeds) if isinstance(seeds, (int, np.integer)) and \
+        not isinstance(seeds, bool) and seeds > 0 else (_count(seeds) or 1)
+    levels = int(np.size(noise_std)) or 1
+    return sets * n_seeds * levels * max(len(starts), 1)
+
+
 def _seeds(seeds) -> tuple[int, ...]:
     values = list(range(seeds)) if isinstance(seeds, (int, np.integer)) and \
         not isinstance(seeds, bool) else list(seeds)
@@ -283,6 +306,7 @@ def sweep(sys, controller, *, starts, tf: float, dt: float, params=None, seeds=1
     factory = _factory(controller, backend)
     start_set = starts if isinstance(starts, StartSet) else \
         StartSet(np.asarray(starts, dtype=float), sys.state_names)
+    _check_bytes(sys, _job_size(params, seeds, noise_std, start_set.states))  # before any list
     if start_set.states.shape[1] != sys.nstates:
         raise ModelError(f"starts have {start_set.states.shape[1]} columns; {sys.name!r} has "
                          f"{sys.nstates} states {list(sys.state_names)}.")

@@ -230,5 +230,6 @@ def save_sweep(ds, path, *, force: bool = False):
     """Write a sweep as netCDF 3 (xarray's scipy engine: no library beyond scipy),
     through the checked, atomic writer (never over a file unless ``force``); read it
     back with ``xarray.open_dataset(path)``. Returns the path."""
-    from .._files import write_file
+    from .._files import check_flag, output_folder, write_file
+    path, force = output_folder(path, "path"), check_flag(force)
     return write_file(path, bytes(ds.to_netcdf(engine="scipy")), force=force)

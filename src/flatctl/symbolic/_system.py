@@ -488,6 +488,11 @@ class System:
         return "\n".join(lines)
 
 
+#: The smallest positive normal double: a declared positive or nonnegative value below it
+#: (a subnormal such as 1e-320) is refused -- its reciprocal overflows.
+SMALLEST_NORMAL = 2.2250738585072014e-308
+
+
 def check_parameter_sign(system: System, name: str, value, where: str) -> None:
     """Raise ModelError when ``value`` breaks the sign ``name`` is declared with
     (``positive``: > 0, ``nonnegative``: >= 0) in ``system``; ``where`` names the value."""
@@ -499,6 +504,13 @@ def check_parameter_sign(system: System, name: str, value, where: str) -> None:
         raise ModelError(f"{where} = {value} contradicts the declaration {sign} = "
                          f"[{name!r}, ...] of {system.name!r}. Fix: give a {sign} value "
                          "or correct the declaration.")
+    if value != 0 and abs(float(value)) < SMALLEST_NORMAL:
+        raise ModelError(f"{where} = {float(value):.3g} is a subnormal number (below "
+                         f"{SMALLEST_NORMAL:.3g}, "
+                         f"where doubles lose their precision and 1/{name} overflows) for the "
+                         f"{'positive' if sym.is_positive else 'nonnegative'} {name!r} of "
+                         f"{system.name!r}. Fix: give its value in units where it is a normal "
+                         "number, e.g. 1e-3.")
 
 
 def plain_number(value):

@@ -20,6 +20,8 @@ import sympy as sp
 from ..symbolic import as_sympy
 from ._certificates import Identity, InvariantFamily, QuadraticCertificate, TermSplit
 from ._facts import Domain, Sign, check_fact, sat_argument
+from ._monotone import zero_kernel_ok
+from ._piece_rules import PIECES, on_piece, piece_domain, splits
 from ._zero_sets import Node, ZeroSet
 
 __all__ = ["check_family", "check_identity", "check_lasalle", "check_quadratic",
@@ -34,6 +36,8 @@ def exact_zero(e: sp.Expr) -> bool:
     e = as_sympy(e)
     if e == 0:
         return True
+    if _rational_polynomial(e):   # expansion is canonical: zero iff it expands to 0
+        return sp.expand(e) == 0
     for transform in (sp.expand, lambda x: sp.cancel(sp.together(x)), sp.expand_trig):
         try:
             if transform(e) == 0:
@@ -45,6 +49,17 @@ def exact_zero(e: sp.Expr) -> bool:
     try:
         return sp.simplify(e) == 0 or sp.trigsimp(sp.expand(e)) == 0
     except (TypeError, ValueError, RecursionError, NotImplementedError):
+        return False
+
+
+def _rational_polynomial(e: sp.Expr) -> bool:
+    """``e`` is a polynomial in its symbols with rational coefficients (as written)."""
+    if not e.is_polynomial():
+        return False
+    try:
+        return all(c.is_Rational for c in sp.Poly(e, *sorted(e.free_symbols, key=str)).coeffs()) \
+            if e.free_symbols else e.is_Rational
+    except (sp.PolynomialError, sp.GeneratorsNeeded):
         return False
 
 
@@ -107,6 +122,15 @@ def _ldl_pivots(Q: sp.Matrix) -> list[sp.Expr] | None:
 # ---------------------------------------------------------------- zero sets
 def _equiv(a: sp.Expr, b: sp.Expr) -> bool:
     """Same zero set: equal, or a nonzero constant multiple."""
+    a, b = as_sympy(a), as_sympy(b)
+    if _rational_polynomial(a) and _rational_polynomial(b):   # exact, without a gcd
+        gens = sorted(a.free_symbols | b.free_symbols, key=str)
+        if not gens:
+            return a == b or (a != 0 and b != 0)
+        pa, pb = sp.Poly(a, *gens), sp.Poly(b, *gens)
+        if pa.is_zero or pb.is_zero:
+            return pa.is_zero and pb.is_zero
+        return (pa * pb.LC() - pb * pa.LC()).is_zero
     if exact_zero(a - b):
         return True
     try:
@@ -198,8 +222,21 @@ class _Replay:
 
     def _power(self, n, e, rest, sol):
         (g,) = n.step.detail
-        ok = e.is_Pow and e.exp.is_Integer and e.exp > 0 and exact_zero(e.base - g)
+        ok = e.is_Pow and e.exp.is_Rational and e.exp > 0 and exact_zero(e.base - g)
         return (ok or self.fail("not a power")) and self._children(n, [([g, *rest], sol)])
+
+    def _abs_zero(self, n, e, rest, sol):
+        (g,) = n.step.detail
+        ok = isinstance(e, sp.Abs) and exact_zero(e.args[0] - g)
+        return (ok or self.fail("not |g|")) and self._children(n, [([g, *rest], sol)])
+
+    def _kernel_step(self, n, e, rest, sol):
+        (d,) = n.step.detail
+        ok = zero_kernel_ok(n.step.rule, e, d)
+        return (ok or self.fail(f"{e} = 0 is not {d} = 0 by {n.step.rule}")) and \
+            self._children(n, [([d, *rest], sol)])
+
+    _monotone_zero = _convex_zero = _kernel_step
 
     def _odd_zero(self, n, e, rest, sol):
         (g,) = n.step.detail
@@ -265,6 +302,27 @@ class _Replay:
         lo, hi = self.domain.interval(v)
         inside = [r for r in roots if bool(r >= lo) and bool(r <= hi)]
         return self._children(n, [_subst(v, r, rest, sol) for r in inside])
+
+    def _cases(self, n, e, rest, sol):
+        sw, kind = n.step.detail
+        if kind not in PIECES or not splits(e, sw):
+            return self.fail(f"the sign of {sw} decides no piecewise term of {e}")
+        outer, expected = self.domain, []
+        for rel in PIECES[kind]:
+            piece = piece_domain(outer, sw, rel)
+            if piece is not None:
+                eqs = [on_piece(e, sw, rel), *rest] + ([sw] if rel == "==" else [])
+                expected.append((piece, eqs))
+        if len(n.children) != len(expected):
+            return self.fail(f"cases: {len(n.children)} branches for {len(expected)} pieces")
+        try:
+            for child, (piece, eqs) in zip(n.children, expected):
+                self.domain = piece
+                if not self.node(child, eqs, sol):
+                    return False
+        finally:
+            self.domain = outer
+        return True
 
     def _trig_zero(self, n, e, rest, sol):
         v, a, b, ks, _radius = n.step.detail

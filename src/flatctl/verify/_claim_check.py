@@ -43,10 +43,12 @@ from ._checker import (
 from ._claim_domain import (
     DEF,
     INV,
+    LASALLE,
     PD,
     SIGN,
     _in_domain,
     _sos_constraints,
+    ball_around,
     boundary_constraints,
     face_domain,
     value_at,
@@ -54,6 +56,10 @@ from ._claim_domain import (
 from ._facts import Sign, check_fact
 from ._invariance import ByInvariance, solve_face
 from ._lasalle import LaSalle
+from ._multipliers import ByMultiplier, check_multiplier
+from ._piecewise import ByCases
+from ._piecewise_check import check_cases
+from ._strictness import ByLocalDecrease
 from ._problem import Problem
 from ._refutation import Counterexample, exact_sign
 
@@ -110,6 +116,15 @@ def _check(claim: Claim, pb: Problem) -> tuple[bool, str]:
         return check_lasalle(cert, pb.field, pb.states, pb.eq, eqs) if ok else (False, why)
     if isinstance(cert, ByInvariance):
         return _check_invariance(claim, cert, pb)
+    if isinstance(cert, ByCases):
+        return _check_cases_claim(claim, cert, pb)
+    if isinstance(cert, ByMultiplier):
+        return check_multiplier(cert, _claimed_expr(claim, pb), 1 if claim.name == PD else -1,
+                                claim.name in (PD, DEF), pb.states,
+                                [pb.eq[s] for s in pb.states], pb.domain,
+                                _sos_constraints(pb, cert.sos.variables))
+    if isinstance(cert, ByLocalDecrease):
+        return _check_local_decrease(claim, cert, pb)
     if isinstance(cert, InvariantFamily):
         ok, why = _field_matches(pb)
         vdot = time_derivative(pb.V, pb.states, pb.field_raw)
@@ -132,6 +147,28 @@ def _check_identity_claim(claim, cert: Identity, pb) -> tuple[bool, str]:
     if claim.name == SIGN:
         return check_identity(Identity(_claimed_expr(claim, pb), 0))
     return False, "an identity does not certify this claim"
+
+
+def _check_cases_claim(claim, cert: ByCases, pb) -> tuple[bool, str]:
+    """Every piece re-derived and signed; for V > 0 also the composed zero set of V."""
+    if claim.name not in (PD, SIGN):
+        return False, "a case split does not certify this claim"
+    want = Sign.NONNEGATIVE if claim.name == PD else Sign.NONPOSITIVE
+    ok, why = check_cases(cert, pb.domain, _claimed_expr(claim, pb), want)
+    if not ok or claim.name == SIGN:
+        return ok, why
+    if cert.zero_set is None:
+        return False, "no zero set"
+    return _only_eq_zero_set(cert.zero_set, (pb.V,), pb)
+
+
+def _check_local_decrease(claim, cert: ByLocalDecrease, pb) -> tuple[bool, str]:
+    """V-dot < 0 off x_eq on the ball of the given radius (its domain derived here)."""
+    if claim.name != LASALLE or not (cert.radius.is_number and bool(cert.radius > 0)):
+        return False, "a local decrease certifies only LaSalle's claim, on a ball r > 0"
+    on_ball = dataclasses.replace(pb, domain=ball_around(pb, cert.radius))
+    ok, why = _check_gram(Claim(DEF, "", True, cert.gram), cert.gram, on_ball)
+    return ok, f"on the ball of radius {sp.sstr(cert.radius)}: {why}"
 
 
 def _shown_nonzero(v: sp.Expr, facts, pb) -> bool:
@@ -181,9 +218,12 @@ def _equations_from(source, pb) -> tuple[tuple | None, str]:
         return (), ""
     if isinstance(source, ByTerms):
         return source.split.terms, ""
-    if isinstance(source, ByGram) and source.sos.margin == 0 and len(source.sos.blocks) == 1:
+    if isinstance(source, (ByGram, ByMultiplier)) and source.sos.margin == 0 and \
+            len(source.sos.blocks) == 1:   # a multiplier's: the zeros of m * V-dot, a superset
         from ._gram import zero_generators
         return tuple(zero_generators(source.sos)), ""
+    if isinstance(source, ByCases):      # V-dot itself, split again by the zero set
+        return (time_derivative(pb.V, pb.states, pb.field_raw),), ""
     return None, "this V-dot certificate does not give its zero set"
 
 

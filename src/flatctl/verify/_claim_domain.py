@@ -23,7 +23,7 @@ from ._refutation import exact_sign
 from ._regions import relation_constraint
 from ._sign_search import find_fact
 
-__all__ = ["boundary_constraints", "face_domain", "value_at"]
+__all__ = ["ball_around", "boundary_constraints", "face_domain", "value_at"]
 
 PD, SIGN, DEF = "V positive definite", "V-dot <= 0", "V-dot < 0 away from the equilibrium"
 LASALLE, NOT_AS = "LaSalle: invariant set is the equilibrium", "not asymptotically stable"
@@ -68,6 +68,22 @@ def face_domain(pb: Problem, var: sp.Symbol, value: sp.Expr):
         return tuple(out)
     return Domain(bounds, on_face(dom.constraints), on_face(dom.strict),
                   f"{dom.description}, on {var} = {sp.sstr(value)}")
+
+
+def ball_around(pb: Problem, radius: sp.Expr) -> Domain:
+    """The claim's domain intersected with the ball |x - x_eq| <= radius: the constraint
+    radius^2 - |x - x_eq|^2 >= 0, and every state's interval within radius of x_eq."""
+    dom = pb.domain
+    bounds = dict(dom.bounds)
+    for s in pb.states:
+        lo, hi = dom.interval(s)
+        c = pb.eq[s]
+        bounds[s] = (c - radius if lo == -sp.oo or bool(c - radius > lo) else lo,
+                     c + radius if hi == sp.oo or bool(c + radius < hi) else hi)
+    ball = radius**2 - sp.Add(*[(s - pb.eq[s]) ** 2 for s in pb.states])
+    return Domain(bounds, (*dom.constraints, ball), dom.strict,
+                  f"{dom.description}, within {sp.sstr(radius)} of the equilibrium",
+                  dom.component)
 
 
 # ---------------------------------------------------------------- values at a point

@@ -93,6 +93,10 @@ class Domain:
                 + [f"{g} > 0" for g in self.strict]}
 
 
+#: Rules whose own statement the prose names, with the facts it rests on.
+_NAMED_WITH_PARTS = ("monotone", "sector", "log-convex", "exp-convex")
+
+
 @dataclass(frozen=True)
 class SignFact:
     """``expr`` has ``sign`` on the domain, by ``rule`` (see the module table)."""
@@ -106,10 +110,14 @@ class SignFact:
         return f"{sp.sstr(self.expr)} {self.sign.value} ({self.rule})"
 
     def reasons(self) -> tuple[str, ...]:
-        """Leaf facts in words, for the certificate's prose."""
+        """Leaf facts in words, for the certificate's prose (a rule about a function --
+        monotone, convex, sector -- is named with what it rests on)."""
         if not self.parts:
             return (self.sentence(),)
-        return tuple(r for p in self.parts for r in p.reasons())
+        below = tuple(r for p in self.parts for r in p.reasons())
+        if self.rule in _NAMED_WITH_PARTS:
+            return (f"{self.sentence()} given " + ", ".join(below),)
+        return below
 
     def to_json(self) -> dict:
         out: dict = {"expr": str(self.expr), "sign": self.sign.value, "rule": self.rule}

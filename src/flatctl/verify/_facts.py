@@ -29,6 +29,10 @@ Rules (the statement each verifier checks):
 ``product``         the product of the parts' signs (parts multiply to expr exactly)
 ``sum``             parts of one sign add to that sign (parts add to expr exactly)
 ``interval``        rigorous interval arithmetic over the domain box (all symbols bounded)
+``monotone``,       monotone and convex functions (ln(1 + u) has the sign of u, s - 1 - ln s
+``sector``,         >= 0, e^u - 1 - u >= 0, ...): stated and verified in
+``log-convex``,     :mod:`flatctl.verify._monotone`
+``exp-convex``
 ==================  ===========================================================================
 """
 
@@ -43,6 +47,7 @@ __all__ = ["RULES", "Domain", "Sign", "SignFact", "check_fact", "sat_argument"]
 
 
 from ._fact_types import Domain, Sign, SignFact, _combine_product, _same, _sign_of_number
+from ._monotone import VERIFIERS as _MONOTONE_VERIFIERS
 
 
 def sat_argument(g: sp.Expr) -> tuple[sp.Expr, sp.Expr] | None:
@@ -305,6 +310,13 @@ RULES: dict[str, Verifier] = {
     "root": _v_root, "exp": _v_exp, "cosh": _v_exp, "abs": _v_abs, "cos-shift": _v_cos_shift,
     "odd-sector": _v_odd_sector, "product": _v_product, "sum": _v_sum, "interval": _v_interval,
 }
+
+
+def _with_checker(verify) -> Verifier:
+    return lambda f, d: verify(f, d, check_fact)
+
+
+RULES.update({name: _with_checker(v) for name, v in _MONOTONE_VERIFIERS.items()})
 
 
 def check_fact(fact: SignFact, domain: Domain) -> bool:

@@ -123,7 +123,10 @@ def restricted_lie_derivatives(field, states, branch: Branch) -> list[sp.Expr]:
 def _simplified(e: sp.Expr) -> sp.Expr:
     e = sp.cancel(sp.together(e)) if not e.is_number else e
     if e != 0 and sp.count_ops(e) < 400:
-        e = sp.simplify(e)
+        s = sp.simplify(e)
+        # simplify may rewrite sign(x)*sqrt(|x|) as a Piecewise: keep the plainer form
+        if not (s.has(sp.Piecewise) and not e.has(sp.Piecewise)):
+            e = s
     return e
 
 

@@ -138,6 +138,13 @@ def _relations(sys: System, relations, where: str, states_allowed: bool) -> tupl
     return tuple(out)
 
 
+def _plainer(e: sp.Expr) -> sp.Expr:
+    """sympy.simplify, unless it turns a plain expression into a Piecewise (it rewrites
+    sign(x)*sqrt(|x|) as Piecewise((0, x = 0), (x/|sqrt(x)|, True)))."""
+    s = sp.simplify(e)
+    return e if s.has(sp.Piecewise) and not e.has(sp.Piecewise) else s
+
+
 def _simplest(expr: sp.Expr, budget: Budget) -> sp.Expr:
     options = [expr, sp.expand(expr)]
     if sp.count_ops(expr) < 2000:
@@ -166,7 +173,7 @@ def prepare(sys: System, V, law, assumptions, equilibrium, region: Region, domai
                  + _relations(sys, tuple(domain or ()), "domain", True))
     field_raw = tuple(sys.closed_loop(law_c))
     field = tuple(budget.run("simplify the closed loop", lambda e: guard_removable(
-        sp.simplify(e)) if sp.count_ops(e) < 400 else guard_removable(e), e,
+        _plainer(e)) if sp.count_ops(e) < 400 else guard_removable(e), e,
         default=guard_removable(e)) for e in field_raw)
     vdot_raw = sys.time_derivative(V, law_c)
     vdot = _simplest(vdot_raw, budget)

@@ -46,9 +46,14 @@ from ._claim_domain import (
 from ._budget import attempt
 from ._facts import Sign
 from ._lasalle import largest_invariant_set
+from ._piece_rules import innermost_atom
+from ._multipliers import ByMultiplier
+from ._piecewise import ByCases, case_split, cases_zero_set
+from ._positivity import multiplier_certificate
+from ._strictness import coordinate_family, local_decrease
 from ._problem import Problem
 from ._refutation import search_positive
-from ._sign_search import find_fact, find_fact_with_sign, group_by_symbols
+from ._sign_search import find_fact, find_fact_with_sign, group_at_minimum, group_by_symbols
 from ._zero_sets import ZeroSet, solve_zero_set
 
 __all__ = ["equilibrium_claims", "lasalle_claim", "positivity_claim", "vdot_definite_claim",
@@ -84,17 +89,17 @@ def equilibrium_claims(pb: Problem) -> list[Claim]:
 
 
 # ---------------------------------------------------------------- term splits
-def _forms(pb: Problem, expr: sp.Expr, is_vdot: bool):
+def _forms(pb: Problem, expr: sp.Expr, is_vdot: bool, domain=None):
+    domain = pb.domain if domain is None else domain
     yield "as simplified", sp.Add.make_args(expr)
-    yield "grouped by state", _grouped_by_state(pb, expr)
+    yield "grouped by state", group_by_symbols(expr, pb.states, domain)
+    tight = group_at_minimum(expr, pb.states, domain)
+    if tight is not None:
+        yield "grouped by state, convex groups at their minimum", tight
     yield "expanded", sp.Add.make_args(sp.expand(expr))
     yield "factored", (sp.factor(expr),)
     if is_vdot:
         yield from _grouped_by_input(pb)
-
-
-def _grouped_by_state(pb: Problem, expr: sp.Expr) -> tuple[sp.Expr, ...]:
-    return group_by_symbols(expr, pb.states, pb.domain)
 
 
 def _grouped_by_input(pb: Problem):
@@ -111,12 +116,21 @@ def _grouped_by_input(pb: Problem):
     yield "grouped by input (V-dot = L_f V + sum L_g V u)", tuple(g for g in groups if g != 0)
 
 
-def _term_split(pb: Problem, expr: sp.Expr, want: Sign, is_vdot: bool) -> TermSplit | None:
-    for label, terms in _forms(pb, expr, is_vdot):
-        facts = [find_fact_with_sign(t, want, pb.domain) for t in terms]
+def _term_split(pb: Problem, expr: sp.Expr, want: Sign, is_vdot: bool,
+                domain=None) -> TermSplit | None:
+    domain = pb.domain if domain is None else domain
+    for label, terms in _forms(pb, expr, is_vdot, domain):
+        facts = [find_fact_with_sign(t, want, domain) for t in terms]
         if terms and all(f is not None for f in facts):
             return TermSplit(expr, tuple(terms), tuple(f for f in facts if f), want, label)
     return None
+
+
+def _cases(pb: Problem, expr: sp.Expr, want: Sign):
+    """A case split of ``expr`` (piecewise terms) signed ``want`` on every piece, or None."""
+    if innermost_atom(expr) is None:
+        return None
+    return case_split(expr, pb.domain, lambda e, d: _term_split(pb, e, want, False, d))
 
 
 def _zero_set_of(terms, pb: Problem, deadline=None) -> ZeroSet:
@@ -247,6 +261,13 @@ def positivity_claim(pb: Problem, seed: int = 0) -> Claim:
             if zp is not None:
                 return Claim(PD, statement, False, zp, method="zero set",
                              note=f"V = 0 at {dict(zp.point)}" + _local_hint(zs, pb))
+    cases = _cases(pb, V, Sign.NONNEGATIVE)
+    if cases is not None:
+        zs = cases_zero_set(V, cases, pb.states, pb.domain, center=pb.eq)
+        if _only_equilibrium(zs, pb):
+            return Claim(PD, statement, True, ByCases(V, Sign.NONNEGATIVE, cases, zs),
+                         method="case split and zero set",
+                         note="V >= 0 on every piece; V = 0 only at the equilibrium")
     quad = attempt("V > 0 as a quadratic form", _quadratic, pb, V, Sign.POSITIVE,
                    failures=pb.failures)
     if quad is not None:
@@ -265,6 +286,11 @@ def positivity_claim(pb: Problem, seed: int = 0) -> Claim:
     if cex is not None:
         return Claim(PD, statement, False, cex, method="counterexample",
                      note=f"V < 0 at {dict(cex.state)}")
+    mult = attempt("V > 0 with a positive multiplier", multiplier_certificate, pb, V, False,
+                   faces=False, failures=pb.failures)
+    if mult is not None and mult.sos.margin > 0:
+        return Claim(PD, statement, True, mult, method="sum of squares with a multiplier",
+                     note=f"m V >= {mult.sos.margin} |x - x_eq|^2 with m > 0")
     return Claim(PD, statement, None, note="no certificate and no counterexample found")
 
 
@@ -288,6 +314,10 @@ def vdot_sign_claim(pb: Problem, seed: int = 0) -> Claim:
     split = _term_split(pb, pb.vdot, Sign.NONPOSITIVE, True)
     if split is not None:
         return Claim(SIGN, statement, True, ByTerms(split), method="terms")
+    cases = _cases(pb, pb.vdot, Sign.NONPOSITIVE)
+    if cases is not None:
+        return Claim(SIGN, statement, True, ByCases(pb.vdot, Sign.NONPOSITIVE, cases),
+                     method="case split")
     quad = attempt("V-dot <= 0 as a quadratic form", _quadratic, pb, pb.vdot, Sign.NEGATIVE,
                    failures=pb.failures)
     if quad is not None:
@@ -310,6 +340,11 @@ def vdot_sign_claim(pb: Problem, seed: int = 0) -> Claim:
         return Claim(SIGN, statement, False, cex, method="counterexample",
                      note=f"V-dot > 0 at {dict(cex.state)}, {cex.radius:.3g} from the "
                      "equilibrium")
+    mult = attempt("V-dot <= 0 with a positive multiplier", multiplier_certificate, pb,
+                   pb.vdot, True, faces=True, failures=pb.failures)
+    if mult is not None:
+        return Claim(SIGN, statement, True, mult, method="sum of squares with a multiplier",
+                     extra={"strict": mult.sos.margin > 0 and bool(mult.sos.strict)})
     return Claim(SIGN, statement, None, note="no certificate and no counterexample found")
 
 
@@ -320,10 +355,26 @@ def _vdot_equations(pb: Problem, sign: Claim) -> tuple[sp.Expr, ...] | None:
         return ()
     if isinstance(cert, ByTerms):
         return cert.split.terms
-    if isinstance(cert, ByGram) and cert.sos.margin == 0 and len(cert.sos.blocks) == 1:
-        from ._gram import zero_generators
+    if isinstance(cert, (ByGram, ByMultiplier)) and cert.sos.margin == 0 and \
+            len(cert.sos.blocks) == 1:
+        from ._gram import zero_generators   # for a multiplier: the zeros of m * V-dot
         return tuple(zero_generators(cert.sos))
     return None
+
+
+def _vdot_zero_set(pb: Problem, sign: Claim) -> ZeroSet | None:
+    """The zero set of V-dot as the sign certificate gives it (its equations, or for a
+    case split the pieces' terms), or None."""
+    if "vdot zero set" in sign.extra:      # solved once for definiteness and LaSalle
+        return sign.extra["vdot zero set"]
+    cert = sign.certificate
+    if isinstance(cert, ByCases):
+        zs = cases_zero_set(cert.target, cert.tree, pb.states, pb.domain, center=pb.eq)
+    else:
+        eqs = _vdot_equations(pb, sign)
+        zs = None if eqs is None else _zero_set_of(eqs, pb)
+    sign.extra["vdot zero set"] = zs
+    return zs
 
 
 def vdot_definite_claim(pb: Problem, sign: Claim) -> Claim:
@@ -331,15 +382,20 @@ def vdot_definite_claim(pb: Problem, sign: Claim) -> Claim:
     statement = f"V-dot < 0 on {pb.domain.description} except at the equilibrium"
     if sign.extra.get("strict"):
         return Claim(DEF, statement, True, sign.certificate, method=sign.method)
-    eqs = _vdot_equations(pb, sign)
-    if eqs is None:
+    zs = _vdot_zero_set(pb, sign)
+    if zs is None:
         return Claim(DEF, statement, None, note="the zero set of V-dot is not available")
-    zs = _zero_set_of(eqs, pb)
     only = _only_equilibrium(zs, pb)
     if only:
         return Claim(DEF, statement, True, ByZeroSet(sign.certificate, zs),
                      method="zero set of V-dot")
     zp = _zero_point(zs, pb, pb.vdot_raw) if only is False else None
+    if only is None and not pb.identically_zero:
+        gram = attempt("V-dot < 0 by a sum of squares with a margin", _gram, pb, pb.vdot, True,
+                       margin="auto", deadline=None, failures=pb.failures)
+        if gram is not None and gram.sos.margin > 0:
+            return Claim(DEF, statement, True, gram, method="sum of squares with a margin",
+                         note=f"V-dot <= -{gram.sos.margin} |x - x_eq|^2")
     note = ("V-dot vanishes at " + str(dict(zp.point))) if zp else "undecided"
     return Claim(DEF, statement, False if zp else None, zp, method="zero set of V-dot",
                  note=note)
@@ -347,12 +403,13 @@ def vdot_definite_claim(pb: Problem, sign: Claim) -> Claim:
 
 def lasalle_claim(pb: Problem, sign: Claim) -> Claim:
     """The largest invariant set in {V-dot = 0}: the equilibrium alone, or not."""
-    eqs = _vdot_equations(pb, sign)
-    if eqs is None:
+    zs = _vdot_zero_set(pb, sign)
+    if zs is None:
         return Claim(LASALLE, "the largest invariant set in {V-dot = 0} is the equilibrium",
                      None, note="the zero set of V-dot is not available")
-    zs = _zero_set_of(eqs, pb)
     la = largest_invariant_set(pb.field, pb.states, zs, pb.eq, pb.domain)
+    if la.asymptotically_stable is None:
+        return _beyond_lasalle(pb, la)
     if la.asymptotically_stable is False:
         fam = next(b for b in la.branches if b.kind == "family-through-equilibrium").branch
         family = InvariantFamily(tuple(fam.solution.items()), fam.free)
@@ -364,3 +421,23 @@ def lasalle_claim(pb: Problem, sign: Claim) -> Claim:
                  la.asymptotically_stable, la if la.asymptotically_stable else None,
                  method="LaSalle (exact)", note="; ".join(la.steps[-3:]),
                  extra={"source": sign.certificate, "lasalle": la})
+
+
+def _beyond_lasalle(pb: Problem, la) -> Claim:
+    """LaSalle undecided: an invariant coordinate family through x_eq (not asymptotically
+    stable), or V-dot < 0 on a ball about x_eq except there (asymptotically stable)."""
+    family = coordinate_family(pb)
+    if family is not None:
+        return Claim(NOT_AS, "solutions with constant V > 0 pass arbitrarily close to the "
+                     "equilibrium", True, family, method="invariant coordinate family",
+                     note="V-dot = 0 on " + ", ".join(f"{s} = {sp.sstr(v)}"
+                                                     for s, v in family.solution))
+    local = attempt("V-dot < 0 near the equilibrium", local_decrease, pb,
+                    lambda q: _gram(q, q.vdot, True, margin="auto", deadline=None),
+                    failures=pb.failures)
+    if local is not None:
+        return Claim(LASALLE, "the largest invariant set in {V-dot = 0} is the equilibrium",
+                     True, local, method="strict decrease near the equilibrium",
+                     note=f"V-dot < 0 on 0 < |x - x_eq| <= {sp.sstr(local.radius)}")
+    return Claim(LASALLE, "the largest invariant set in {V-dot = 0} is the equilibrium",
+                 None, None, method="LaSalle (exact)", note="; ".join(la.steps[-3:]))

@@ -14,8 +14,9 @@ import sympy as sp
 from ..symbolic import as_sympy
 from ._facts import Domain, Sign, SignFact, _combine_product, _cos_shift, _sector_pair, \
     _sign_of_number, check_fact
+from ._monotone import convex_form, monotone_forms, sector_kernels
 
-__all__ = ["find_fact", "find_fact_with_sign", "group_by_symbols"]
+__all__ = ["find_fact", "find_fact_with_sign", "group_at_minimum", "group_by_symbols"]
 
 
 def _constraint_fact(e: sp.Expr, domain: Domain) -> SignFact | None:
@@ -72,6 +73,13 @@ def _mul_fact(e: sp.Mul, domain: Domain) -> SignFact | None:
                                                                            domain):
                 parts.append(SignFact(sp.Mul(u, g), Sign.NONNEGATIVE, "odd-sector"))
                 used |= {i, j}
+    for i, u in enumerate(factors):  # then u*h(w) with h(w) - h(w0) of the sign of u
+        for j, g in enumerate(factors):
+            if i < j and i not in used and j not in used:
+                fact = _monotone_sector(u, g, domain)
+                if fact is not None:
+                    parts.append(fact)
+                    used |= {i, j}
     for i, f in enumerate(factors):
         if i in used:
             continue
@@ -95,12 +103,69 @@ def _add_fact(e: sp.Add, domain: Domain) -> SignFact | None:
         if all(s.nonpos for s in signs):
             s = Sign.NEGATIVE if Sign.NEGATIVE in signs else Sign.NONPOSITIVE
             return SignFact(e, s, "sum", tuple(p for p in parts if p is not None))
+    curved = _monotone_fact(e, domain) or _convex_fact(e, domain)
+    if curved is not None:
+        return curved
     factored = sp.factor(e)
     if isinstance(factored, sp.Mul) and factored != e:
         fact = _mul_fact(factored, domain)
         if fact is not None:
             return SignFact(e, fact.sign, "product", fact.parts)
     return _constraint_fact(e, domain)
+
+
+# ---------------------------------------------------------------- monotone and convex
+def _domain_part(form, domain: Domain) -> SignFact | None | bool:
+    """The fact the form's domain needs (w > 0 for log, w >= 0 for a root); True when it
+    needs none, None when it is not shown."""
+    if form.needs is None:
+        return True
+    fact = find_fact_with_sign(form.inner, form.needs, domain)
+    return fact
+
+
+def _monotone_fact(e: sp.Expr, domain: Domain) -> SignFact | None:
+    """e = c*(h(w) - h(w0)) signed like c*(w - w0) (rule ``monotone``)."""
+    for form in monotone_forms(e):
+        need = _domain_part(form, domain)
+        kernel = find_fact(form.kernel, domain)
+        if need is None or kernel is None:
+            continue
+        c_sign = _sign_of_number(form.coefficient)
+        if c_sign is None:
+            continue
+        parts = (kernel,) if need is True else (kernel, need)
+        return SignFact(e, _combine_product([c_sign, kernel.sign]), "monotone",
+                        parts)  # type: ignore[arg-type]
+    return None
+
+
+def _monotone_sector(u: sp.Expr, g: sp.Expr, domain: Domain) -> SignFact | None:
+    """u*g >= 0 (or <= 0) when u and g have the sign of one d (rule ``sector``)."""
+    for sign, forms in sector_kernels(u, g):
+        needs = [_domain_part(f, domain) for f in forms]
+        if any(n is None for n in needs):
+            continue
+        parts = tuple(n for n in needs if isinstance(n, SignFact))
+        return SignFact(sp.Mul(u, g), Sign.NONNEGATIVE if sign > 0 else Sign.NONPOSITIVE,
+                        "sector", parts)
+    return None
+
+
+def _convex_fact(e: sp.Expr, domain: Domain) -> SignFact | None:
+    """a*w - b*log(w) + k or c*exp(u) - a*u + k above its minimum (``log-convex``,
+    ``exp-convex``)."""
+    form = convex_form(e)
+    if form is None:
+        return None
+    m = _sign_of_number(form.minimum)
+    sign = {Sign.POSITIVE: Sign.POSITIVE, Sign.ZERO: Sign.NONNEGATIVE}.get(m) if m else None
+    if sign is None:
+        return None
+    if form.kind == "exp":
+        return SignFact(e, sign, "exp-convex")
+    part = find_fact_with_sign(form.inner, Sign.POSITIVE, domain)
+    return None if part is None else SignFact(e, sign, "log-convex", (part,))
 
 
 def _interval_fact(e: sp.Expr, domain: Domain) -> SignFact | None:
@@ -128,6 +193,8 @@ def find_fact(e: sp.Expr, domain: Domain) -> SignFact | None:
         fact = SignFact(e, Sign.POSITIVE, type(e).__name__)
     elif isinstance(e, sp.Abs):
         fact = SignFact(e, Sign.NONNEGATIVE, "abs")
+    elif isinstance(e, (sp.log, sp.atan, sp.tanh, sp.sinh, sp.asinh, sp.erf)):
+        fact = _monotone_fact(e, domain)
     elif isinstance(e, sp.Mul):
         fact = _mul_fact(e, domain)
     elif isinstance(e, sp.Add):
@@ -150,9 +217,8 @@ def find_fact_with_sign(e: sp.Expr, want: Sign, domain: Domain) -> SignFact | No
     return fact if fact is not None and fact.sign.implies(want) else None
 
 
-def group_by_symbols(expr: sp.Expr, symbols, domain: Domain) -> tuple[sp.Expr, ...]:
-    """The terms of ``expr`` summed by the ``symbols`` they use; the constant terms join
-    the first group whose sign they change to a signed one (1 and -cos(x) give 1 - cos(x))."""
+def _groups(expr: sp.Expr, symbols) -> tuple[list[sp.Expr], sp.Expr]:
+    """The terms of ``expr`` summed by the ``symbols`` they use, and the constant terms."""
     groups: dict[frozenset, sp.Expr] = {}
     constants: sp.Expr = sp.Integer(0)
     for t in sp.Add.make_args(expr):
@@ -161,7 +227,12 @@ def group_by_symbols(expr: sp.Expr, symbols, domain: Domain) -> tuple[sp.Expr, .
             groups[key] = groups.get(key, sp.Integer(0)) + t
         else:
             constants += t
-    out = list(groups.values())
+    return list(groups.values()), constants
+
+
+def _merge_constants(out: list[sp.Expr], constants: sp.Expr,
+                     domain: Domain) -> tuple[sp.Expr, ...]:
+    """The constant terms join the first group whose sign they change to a signed one."""
     if constants != 0:
         best = None
         for i, g in enumerate(out):
@@ -177,3 +248,29 @@ def group_by_symbols(expr: sp.Expr, symbols, domain: Domain) -> tuple[sp.Expr, .
         else:
             out.append(constants)
     return tuple(out)
+
+
+def group_by_symbols(expr: sp.Expr, symbols, domain: Domain) -> tuple[sp.Expr, ...]:
+    """The terms of ``expr`` summed by the ``symbols`` they use; the constant terms join
+    the first group whose sign they change to a signed one (1 and -cos(x) give 1 - cos(x))."""
+    out, constants = _groups(expr, symbols)
+    return _merge_constants(out, constants, domain)
+
+
+def group_at_minimum(expr: sp.Expr, symbols, domain: Domain) -> tuple[sp.Expr, ...] | None:
+    """Like :func:`group_by_symbols`, with every convex group (a*w - b*log(w), c*exp(u) -
+    a*u; :mod:`._monotone`) shifted down to its minimum value 0, the shifts moved to the
+    constant terms: x - ln x + y - ln y - 2 gives (x - 1 - ln x, y - 1 - ln y). None when
+    no group is convex."""
+    out, constants = _groups(expr, symbols)
+    shifted = False
+    for i, g in enumerate(out):
+        form = convex_form(g)
+        if form is not None and form.minimum.is_number and form.minimum != 0:
+            out[i] = g - form.minimum
+            constants += form.minimum
+            shifted = True
+    if not shifted:
+        return None
+    return _merge_constants(out, sp.nsimplify(constants) if constants.is_Float
+                            else sp.simplify(constants), domain)

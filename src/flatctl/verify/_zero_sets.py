@@ -9,7 +9,13 @@ ones. Instead every step is one rule whose claim the checker can re-verify exact
 ``nonzero``         e has a strict sign fact: no solution on this branch
 ``factor``          e == c * prod f_i**m_i (exact), c a nonzero number: a branch per f_i that
                     is not provably nonzero
-``power``           e == g**k (k > 0): g = 0
+``power``           e == g**k (k > 0, an integer or a rational): g = 0
+``abs-zero``        e == |g|: g = 0
+``monotone-zero``   e == c*(h(w) - h(w0)), h strictly increasing (log, roots, exp, atan, ...):
+                    w - w0 = 0 (ln(1 + u) = 0 iff u = 0, e^u = 1 iff u = 0;
+                    :mod:`flatctl.verify._monotone`)
+``convex-zero``     e == a*w - b*log(w) + k or c*exp(u) - a*u + k at its minimum value 0:
+                    a*w - b = 0 (resp. u - log(a/c) = 0)
 ``sum-of-squares``  e == sum t_j with every t_j of one sign (facts): every t_j = 0
 ``odd-zero``        e == h(g) with h in tanh, atan, sinh, asinh, erf, sign, sat: g = 0
 ``rewrite``         e == e' (exact identity, e.g. 1 - cos u == 2*sin(u/2)**2): solve e' = 0
@@ -20,6 +26,14 @@ ones. Instead every step is one rule whose claim the checker can re-verify exact
 ``trig-zero``       e == sin(a*v + b), a and b numbers, a != 0: v = (k pi - b)/a; every k when v
                     is bounded by the domain, else the k nearest the equilibrium and a radius
                     within which no other root lies (the set is then complete only locally)
+``cases``           e holds a piecewise term (|a|, max, min, sign, Heaviside; sat) decided by
+                    the sign of s: a branch per nonempty piece (s >= 0 / s <= 0, or s > 0 /
+                    s < 0 / s = 0, :mod:`flatctl.verify._piece_rules`), solving e with the
+                    term replaced by its value there, on the domain with the piece's
+                    constraint (and s = 0 added on the piece s = 0). Each point of the zero
+                    set lies on a piece, so no solution is lost; a branch may reach past its
+                    piece (a superset, which definiteness and LaSalle may use; a reported zero
+                    is re-checked exactly)
 ==================  ============================================================================
 
 A :class:`ZeroSet` keeps the whole tree; its leaves are the branches (solved states as
@@ -37,6 +51,8 @@ import sympy as sp
 
 from ..symbolic import as_sympy
 from ._facts import Domain, SignFact, sat_argument
+from ._monotone import zero_kernel
+from ._piece_rules import PIECES, innermost_atom, on_piece, piece_domain, switch
 from ._sign_search import find_fact, group_by_symbols
 
 __all__ = ["Branch", "Node", "Step", "ZeroSet", "solve_zero_set"]
@@ -130,6 +146,8 @@ def _light(e: sp.Expr) -> sp.Expr:
     e = as_sympy(e)
     if e.is_number:
         return sp.nsimplify(e) if e.is_Float else e
+    if e.is_polynomial():
+        return e   # no fraction to clear (cancel would only expand it)
     try:
         c = sp.cancel(sp.together(e))
     except (sp.PolynomialError, TypeError, ValueError):
@@ -170,8 +188,9 @@ class _Solver:
         fact = find_fact(e, self.domain)
         if fact is not None and fact.sign.strict:
             return Step("nonzero", e, facts=(fact,)), ()
-        for rule in (self._factor, self._power, self._odd_zero, self._sum_of_squares,
-                     self._rewrite, self._linear, self._roots, self._trig):
+        for rule in (self._factor, self._power, self._odd_zero, self._abs_zero,
+                     self._curve_zero, self._sum_of_squares, self._rewrite, self._linear,
+                     self._roots, self._trig, self._cases):
             got = rule(e, rest, solution)
             if got is not None:
                 return got
@@ -189,8 +208,8 @@ class _Solver:
         factors = [(f, m) for f, m in factors if not (f.is_number and f != 0)]
         if not (c.is_number and c != 0):
             return None
-        if len(factors) == 1 and factors[0][1] == 1 and c == 1:
-            return None  # already irreducible: other rules
+        if len(factors) == 1 and factors[0][1] == 1 and (c == 1 or isinstance(e, sp.Add)):
+            return None  # irreducible (a sum up to a number): the other rules take e itself
         kept: list = []
         dropped: list = []
         for f, _m in factors:
@@ -201,9 +220,22 @@ class _Solver:
         return Step("factor", e, detail, tuple(fa for _, fa in dropped)), children
 
     def _power(self, e, rest, solution):
-        if e.is_Pow and e.exp.is_Integer and e.exp > 0:
+        if e.is_Pow and e.exp.is_Rational and e.exp > 0:
             return Step("power", e, (e.base,)), (self.node([e.base, *rest], solution),)
         return None
+
+    def _abs_zero(self, e, rest, solution):
+        if isinstance(e, sp.Abs):
+            g = e.args[0]
+            return Step("abs-zero", e, (g,)), (self.node([g, *rest], solution),)
+        return None
+
+    def _curve_zero(self, e, rest, solution):
+        got = zero_kernel(e)
+        if got is None:
+            return None
+        rule, d = got
+        return Step(rule, e, (d,)), (self.node([d, *rest], solution),)
 
     def _odd_zero(self, e, rest, solution):
         g = None
@@ -273,6 +305,27 @@ class _Solver:
         value = _light(-b / a)
         return (Step("linear", e, (v, a, b), (fact,) if fact else ()),
                 (self.node(*self.substitute(v, value, rest, solution)),))
+
+    def _cases(self, e, rest, solution):
+        atom = innermost_atom(e)
+        if atom is None:
+            return None
+        got = switch(atom)
+        if got is None:
+            return None
+        sw, kind = got
+        outer, children = self.domain, []
+        try:
+            for rel in PIECES[kind]:
+                piece = piece_domain(outer, sw, rel)
+                if piece is None:
+                    continue   # an empty piece
+                self.domain = piece
+                eqs = [on_piece(e, sw, rel), *rest] + ([sw] if rel == "==" else [])
+                children.append(self.node(eqs, solution))
+        finally:
+            self.domain = outer
+        return Step("cases", e, (sw, kind)), tuple(children)
 
     def substitute(self, v, value, rest, solution):
         new_rest = [r.xreplace({v: value}) for r in rest]

@@ -14,7 +14,7 @@ May import: :mod:`flatctl.errors`, :mod:`flatctl.symbolic`, :mod:`flatctl.compil
 :mod:`flatctl._c`, :mod:`flatctl.trackers.lqr` and :mod:`flatctl.trackers._common`.
 """
 
-from ._problem import COUNTERS, PredictiveLaw, predictive_law
+from ._problem import COUNTERS, MAX_HORIZON, PredictiveLaw, predictive_law
 from ._qp import MU_MIN, StageQP
 from ._solver import (
     EXIT_MU,
@@ -32,6 +32,7 @@ __all__ = [
     "COUNTERS",
     "EXIT_MU",
     "ITERATIONS",
+    "MAX_HORIZON",
     "METHODS",
     "MU_MIN",
     "MU_TOL",

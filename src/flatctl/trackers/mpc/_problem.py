@@ -39,10 +39,13 @@ from ...symbolic import System
 from .._common import check_weights
 from ..lqr import tracking_outputs
 
-__all__ = ["COUNTERS", "PredictiveLaw", "predictive_law"]
+__all__ = ["COUNTERS", "MAX_HORIZON", "PredictiveLaw", "predictive_law"]
 
 #: The counters at the end of an MPC's memory.
 COUNTERS = ("status", "fails", "clips")
+#: The longest horizon (steps) an MPC is built for: the SX pieces and their C grow with N
+#: (a horizon of 200 takes tens of seconds to build); longer horizons are refused up front.
+MAX_HORIZON = 200
 
 
 def _bounds(sys: System, bounds) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -202,6 +205,10 @@ def predictive_law(sys: System, Q, R, *, N: int, dt: float, bounds: Mapping | No
     if isinstance(N, bool) or not isinstance(N, (int, np.integer)) or N < 1:
         raise ModelError(f"N (the horizon in steps) must be an integer >= 1; got {N!r}. "
                          "Fix: e.g. N=20.")
+    if N > MAX_HORIZON:
+        raise ModelError(f"N = {N} steps is beyond MAX_HORIZON = {MAX_HORIZON} (the MPC's "
+                         f"pieces and C grow with the horizon). Fix: N <= {MAX_HORIZON}, e.g. "
+                         "N=20 (CLI: --horizon 20), or a coarser dt.")
     if isinstance(dt, bool) or not isinstance(dt, (int, float)) or not 0 < dt < math.inf:
         raise ModelError(f"dt must be a finite number > 0 (s); got {dt!r}. Fix: e.g. dt=0.1.")
     Qm, Rm = check_weights(sys, Q, R)
