@@ -101,7 +101,9 @@ CASES: dict[str, tuple[str, str, str]] = {
         "correct"),
     "test_log_decay_on_its_natural_domain": (
         "constructed (Khalil Example 4.1 sector form x' = -g(x), g = ln(1 + x) on x > -1)",
-        "asymptotically stable", "unknown: V-dot = -x ln(1 + x) <= 0 not shown"),
+        "asymptotically stable",
+        "correct (was unknown: the sign of ln(1 + x)); now x ln(1 + x) >= 0 by the sector rule "
+        "(ln(1 + x) has the sign of x on x > -1), zero set by monotone-zero"),
     "test_softening_spring_with_damping_interior_equilibrium": (
         "constructed (softening Duffing spring x'' + x' + x - x^3/3 = 0; Khalil Sec. 8.2 "
         "setting)", "asymptotically stable (local; the equilibrium is interior to |x1| < 1)",
@@ -110,65 +112,77 @@ CASES: dict[str, tuple[str, str, str]] = {
     "test_slotine_li_nonlinear_mass_damper_spring": (
         "Slotine & Li Sec. 3.4 (m x'' + b x'|x'| + k0 x + k1 x^3 = 0), example number not "
         "confirmed", "asymptotically stable (LaSalle: v = 0 forces x = 0)",
-        "unknown: proven, but LaSalle cannot solve v^2 |v| = 0"),
+        "correct (was unknown: LaSalle on v^2 |v| = 0); now the abs-zero step |v| = 0 iff v = 0"),
     "test_saturated_damping_lasalle": (
         "constructed (Khalil Sec. 4.2 LaSalle with a saturated damper)",
         "asymptotically stable", "correct"),
     "test_leaky_relu_decay": (
         "constructed (piecewise-linear system, cf. Johansson & Rantzer 1998)",
-        "asymptotically stable", "unknown: V-dot <= 0 needs a case split on Max"),
+        "asymptotically stable",
+        "correct (was unknown: no case split on Max); now a case split on the sign of x, each "
+        "piece signed and its zero set solved"),
     "test_relu_amplifier_is_refuted": (
         "constructed (piecewise-linear, x' = x for x > 0)",
         "refuted: V-dot = 2 x^2 > 0 for x > 0", "correct"),
     "test_square_root_spring_with_damping": (
         "constructed (x'' + x' + sign(x) sqrt|x| = 0; Khalil Sec. 4.2 with "
         "V = integral of the restoring force)", "asymptotically stable",
-        "unknown: V = (2/3)|x1|^(3/2) + x2^2/2 > 0 not shown"),
+        "correct (was unknown: |x1|^(3/2) = 0); now the power step for rational exponents and abs-"
+        "zero, LaSalle through sign and sqrt|x1|"),
     # -- (d) log / sqrt / exp
     "test_lotka_volterra_limited_growth_on_the_quadrant": (
         "HSD Ch. 11 (predator-prey with limited growth), instance x' = x(2 - x - y), "
         "y' = y(x - 1); number not confirmed",
         "asymptotically stable at (1, 1) (V = x - 1 - ln x + y - 1 - ln y, LaSalle)",
-        "unknown: s - 1 - ln s >= 0 not shown"),
+        "correct (was unknown: s - 1 - ln s >= 0); now the log-convex rule on the convex groups at"
+        " their minimum, convex-zero for LaSalle"),
     "test_lotka_volterra_limited_growth_on_a_box": (
         "same, on the box [1/2, 2]^2", "asymptotically stable", "correct"),
     "test_saturating_sqrt_spring_globally": (
         "constructed (restoring force x/sqrt(1 + x^2); Khalil Sec. 4.2 energy function)",
-        "globally asymptotically stable", "unknown: sqrt(1 + x1^2) - 1 > 0 not shown"),
+        "globally asymptotically stable",
+        "correct (was unknown: sqrt(1 + x1^2) - 1 > 0); now the monotone rule (sign of x1^2) and "
+        "monotone-zero"),
     "test_saturating_sqrt_spring_on_a_ball": (
         "same, on the unit ball", "asymptotically stable", "correct"),
     "test_exponential_spring_globally": (
         "constructed (restoring force e^x - 1, Toda-type potential)",
-        "globally asymptotically stable", "unknown: e^x1 - 1 - x1 > 0 not shown"),
+        "globally asymptotically stable",
+        "correct (was unknown: e^x1 - 1 - x1 > 0, e^x1 = 1); now the exp-convex rule and monotone-"
+        "zero for LaSalle"),
     "test_exponential_spring_on_a_ball": (
         "same, on the unit ball", "asymptotically stable",
-        "unknown: proven, but LaSalle cannot solve e^x1 - 1 = 0"),
+        "correct (was unknown: LaSalle on e^x1 - 1 = 0); now monotone-zero"),
     "test_sontag_universal_formula_cubic_drift": (
         "Sontag 1989 (universal formula) on x' = x^3 + u with V = x^2/2",
         "globally asymptotically stable", "correct"),
     "test_ahmadi_krstic_parrilo_log_lyapunov_function": (
         "AKP (x' = -x + x y, y' = -y)", "globally asymptotically stable",
-        "unknown: ln(1 + x^2) > 0 off x = 0 not shown"),
+        "correct (was unknown: ln(1 + x^2) > 0 off 0); now the monotone rule and monotone-zero"),
     "test_khalil_exercise_quadratic_V_on_the_unit_ball": (
         "Khalil Ch. 4 exercises (quadratic V for x1' = -x1 + x1 x2, x2' = -x2); "
         "attribution from memory, number not confirmed", "asymptotically stable on |x| <= 1",
-        "unknown: proven, V-dot < 0 off 0 not shown"),
+        "correct (was unknown: strict V-dot < 0 on the ball); now the zero set splits the signed "
+        "sum into its terms"),
     "test_khalil_exercise_quadratic_V_globally_refuted": (
         "same, globally", "refuted: V-dot > 0 for x2 > 1", "correct"),
     "test_log_potential_conservative_globally": (
         "constructed (x'' = -x/(1 + x^2), potential ln(1 + x^2)/2; Strogatz Sec. 6.5)",
-        "stable, not asymptotically stable", "unknown: ln(1 + x^2) > 0 not shown"),
+        "stable, not asymptotically stable",
+        "correct (was unknown: ln(1 + x^2) > 0 off 0); now the monotone rule and monotone-zero"),
     "test_log_potential_conservative_on_a_ball": (
         "same, on the unit ball", "stable, not asymptotically stable", "correct"),
     # -- (e) Motzkin
     "test_motzkin_form_vdot_homogeneous": (
         "Motzkin form as -V-dot (constructed, in the spirit of AP)",
         "stable, not asymptotically stable (a line of equilibria (0, s, 0))",
-        "unknown: -V-dot >= 0 is not a sum of squares"),
+        "correct (was unknown: not a sum of squares); now (x^2 + y^2 + z^2)(-V-dot) is one, and "
+        "the invariant line (0, s, 0)"),
     "test_motzkin_shifted_plane_globally": (
         "-V-dot = M(1 + x, 1 + y) (constructed, in the spirit of AP)",
         "stable and (locally) asymptotically stable; other equilibria at distance >= 2",
-        "unknown: -V-dot >= 0 is not a sum of squares"),
+        "correct (was unknown: not a sum of squares); now (1 + |x|^2)^2 (-V-dot) is one (facial "
+        "reduction by its zeros), LaSalle on its zero generators"),
     "test_motzkin_shifted_plane_on_the_unit_ball": (
         "same, on the unit ball", "asymptotically stable", "correct"),
     # -- (f) pendulum
@@ -239,7 +253,8 @@ CASES: dict[str, tuple[str, str, str]] = {
     "test_invariant_hyperbola_on_the_unit_ball": (
         "region-of-attraction example x1' = -x1 + x1^2 x2, x2' = -x2 (Khalil Ch. 8 "
         "setting; attribution not confirmed)", "asymptotically stable on |x| <= 1",
-        "unknown: proven, V-dot < 0 off 0 not shown"),
+        "correct (was unknown: strict V-dot < 0 on the ball); now the zero set splits the signed "
+        "sum into its terms"),
     "test_invariant_hyperbola_globally_refuted": (
         "same, globally", "refuted: V-dot > 0 near x1 x2 = 2", "correct"),
     "test_khalil_exercise_lines_of_equilibria": (
@@ -549,7 +564,6 @@ def test_semistable_quadratic_on_the_half_line():
     assert point["x"] < 0
 
 
-@unknown_today("V-dot = -x ln(1 + x) <= 0 needs the sign of ln(1 + x) (monotone log fact)")
 def test_log_decay_on_its_natural_domain():
     # Khalil Example 4.1 form x' = -g(x) with g = ln(1 + x) on x > -1: ln(1 + x) =
     # integral_0^x ds/(1 + s) has the sign of x, so V-dot = -x ln(1 + x) < 0 off 0. The
@@ -582,7 +596,6 @@ def test_softening_spring_with_damping_interior_equilibrium():
 
 
 # ================================================================ (c) piecewise V-dot
-@unknown_today("LaSalle cannot solve the zero set of V-dot = -v^2 |v| (case split on Abs)")
 def test_slotine_li_nonlinear_mass_damper_spring():
     # Slotine & Li Sec. 3.4 (number not confirmed): m x'' + b x'|x'| + k0 x + k1 x^3 = 0 with
     # m = b = k0 = k1 = 1, V = v^2/2 + x^2/2 + x^4/4, V-dot = -|v|^3; on v = 0, v' = -x - x^3
@@ -594,7 +607,7 @@ def test_slotine_li_nonlinear_mass_damper_spring():
     derived(sp.expand((v**2 * sp.Abs(v)).subs(v, -vp) - vp**3) == 0)
     derived(sp.solveset(-x - x**3, x, sp.S.Reals) == sp.FiniteSet(0))
     res = verify(system("msd-quadratic-damper", (x, v), f), V)
-    assert res.proven                 # today: proven; LaSalle undecided
+    assert res.proven                 # stable; asymptotic stability by LaSalle
     expect(res, "proven", asymptotic=True)
 
 
@@ -613,7 +626,6 @@ def test_saturated_damping_lasalle():
     assert plain(res.lasalle.invariant_set) == sp.And(sp.Eq(x1, 0), sp.Eq(x2, 0))
 
 
-@unknown_today("V-dot = x (max(0, x) - 2 x) <= 0 needs a case split on Max (x >= 0 / x < 0)")
 def test_leaky_relu_decay():
     # x' = -x + max(0, x)/2: x' = -x/2 for x > 0, -x for x < 0. V = x^2: V-dot = -x^2 for
     # x > 0, -2 x^2 for x < 0.
@@ -637,8 +649,6 @@ def test_relu_amplifier_is_refuted():
     assert point["x"] > 0
 
 
-@unknown_today("V > 0 off 0 needs |x1|^(3/2) = 0 only at x1 = 0 (zero set through Abs and a "
-               "fractional power)")
 def test_square_root_spring_with_damping():
     # x'' + x' + sign(x) sqrt|x| = 0; V = (2/3)|x1|^(3/2) + x2^2/2 (the integral of the
     # restoring force, C^1), V-dot = -x2^2 along every solution; on x2 = 0 staying there
@@ -676,8 +686,6 @@ def _lotka_volterra_limited_growth():
     return f, V
 
 
-@unknown_today("V > 0 on the quadrant needs s - 1 - ln s >= 0 (= 0 only at s = 1), a "
-               "convexity/monotone fact for log")
 def test_lotka_volterra_limited_growth_on_the_quadrant():
     f, V = _lotka_volterra_limited_growth()
     res = verify(system("lv-limited", (x, y), f), V, equilibrium={"x": 1, "y": 1},
@@ -705,7 +713,6 @@ def _sqrt_spring():
     return f, V
 
 
-@unknown_today("V > 0 needs sqrt(1 + x1^2) - 1 > 0 off x1 = 0 (monotone sqrt fact)")
 def test_saturating_sqrt_spring_globally():
     f, V = _sqrt_spring()
     res = verify(system("sqrt-spring", (x1, x2), f), V)
@@ -731,19 +738,16 @@ def _exp_spring():
     return f, V
 
 
-@unknown_today("V > 0 needs e^x1 - 1 - x1 > 0 off 0 (convexity of exp), and LaSalle needs "
-               "e^x1 - 1 = 0 solved")
 def test_exponential_spring_globally():
     f, V = _exp_spring()
     res = verify(system("exp-spring", (x1, x2), f), V)
     expect(res, "proven", asymptotic=True)
 
 
-@unknown_today("proven on the ball, but LaSalle cannot solve e^x1 - 1 = 0 on {x2 = 0}")
 def test_exponential_spring_on_a_ball():
     f, V = _exp_spring()
     res = verify(system("exp-spring", (x1, x2), f), V, region=Region.ball(1))
-    assert res.proven                 # today: proven; LaSalle undecided
+    assert res.proven                 # stable; asymptotic stability by LaSalle
     expect(res, "proven", asymptotic=True)
 
 
@@ -765,8 +769,6 @@ def test_sontag_universal_formula_cubic_drift():
     assert res.verdict is Verdict.NEGATIVE_DEFINITE
 
 
-@unknown_today("V > 0 needs ln(1 + x^2) > 0 off x = 0 (monotone log fact); V-dot < 0 is "
-               "already shown by sums of squares")
 def test_ahmadi_krstic_parrilo_log_lyapunov_function():
     # AKP: x' = -x + x y, y' = -y is GAS with no polynomial Lyapunov function;
     # V = ln(1 + x^2) + y^2 works: (1 + x^2) V-dot = -2 q(y) with
@@ -792,14 +794,12 @@ def _khalil_bilinear():
     return f, V, vdot
 
 
-@unknown_today("proven on the ball, but V-dot < 0 off the equilibrium (strict negativity on "
-               "a region) is not shown")
 def test_khalil_exercise_quadratic_V_on_the_unit_ball():
     f, V, vdot = _khalil_bilinear()
     # On |x| <= 1: 1 - x2 >= 0, so V-dot <= -2 x2^2, and x2 = 0 leaves -2 x1^2: V-dot < 0 off 0.
     derived(sp.expand(vdot.subs(x2, 0) + 2 * x1**2) == 0)
     res = verify(system("bilinear", (x1, x2), f), V, region=Region.ball(1))
-    assert res.proven                 # today: proven; strictness undecided
+    assert res.proven                 # stable; asymptotic by V-dot < 0 off 0
     expect(res, "proven", asymptotic=True)
 
 
@@ -821,7 +821,6 @@ def _log_potential():
     return f, V
 
 
-@unknown_today("V > 0 needs ln(1 + x^2) > 0 off x = 0 (monotone log fact)")
 def test_log_potential_conservative_globally():
     f, V = _log_potential()
     res = verify(system("log-potential", (x, y), f), V)
@@ -846,8 +845,6 @@ def _motzkin_is_nonnegative():
     derived(sp.expand((x**2 + y**2 + z**2) * _MOTZKIN_XYZ - squares) == 0)
 
 
-@unknown_today("V-dot = -(Motzkin form) <= 0 is not a sum of squares; needs a multiplier "
-               "(x^2 + y^2 + z^2) * (-V-dot) SOS, or another non-SOS positivity proof")
 def test_motzkin_form_vdot_homogeneous():
     # Constructed (in the spirit of AP): x' = -x^3 y^2, y' = -x^2 y^3, z' = -z^5 + 3 x^2 y^2 z
     # with V = (x^2 + y^2 + z^2)/2 has V-dot = -M(x, y, z), the Motzkin form: >= 0 (AM-GM),
@@ -880,7 +877,6 @@ def _motzkin_plane():
     return f, V, P
 
 
-@unknown_today("V-dot = -M(1 + x, 1 + y) <= 0 globally is not a sum of squares (Motzkin)")
 def test_motzkin_shifted_plane_globally():
     f, V, _ = _motzkin_plane()
     res = verify(system("motzkin2", (x, y), f), V)
@@ -1189,8 +1185,6 @@ def _hyperbola():
     return f, V, vdot
 
 
-@unknown_today("proven on the ball, but V-dot < 0 off the equilibrium (strict negativity on "
-               "a region) is not shown")
 def test_invariant_hyperbola_on_the_unit_ball():
     f, V, vdot = _hyperbola()
     # On |x| <= 1: (-x1^2 - 2 x2^2) - V-dot = x1^2 (1 - 2 x1 x2) >= 0, because
@@ -1198,7 +1192,7 @@ def test_invariant_hyperbola_on_the_unit_ball():
     derived(sp.expand(-x1**2 - 2 * x2**2 - vdot - x1**2 * (1 - 2 * x1 * x2)) == 0)
     derived(sp.expand(1 - 2 * x1 * x2 - ((1 - x1**2 - x2**2) + (x1 - x2) ** 2)) == 0)
     res = verify(system("hyperbola", (x1, x2), f), V, region=Region.ball(1))
-    assert res.proven                 # today: proven; strictness undecided
+    assert res.proven                 # stable; asymptotic by V-dot < 0 off 0
     expect(res, "proven", asymptotic=True)
 
 

@@ -333,8 +333,7 @@ def _check_invariance(claim, cert: ByInvariance, pb) -> tuple[bool, str]:
         gdot = time_derivative(p.g, pb.states, pb.field_raw)
         if not exact_zero(value_at(gdot, {p.variable: p.value}) - p.restricted):
             return False, f"d/dt({p.g}) on its face is not the recorded restriction"
-        leaving = cert.leaving is not None and cert.leaving[0] == k
-        if leaving:
+        if cert.leaving is not None and cert.leaving[0] == k:
             point = dict(cert.leaving[1])
             if not (exact_zero(p.g.xreplace(point)) and _in_domain(point, pb)
                     and exact_sign(p.restricted, point) == -1):

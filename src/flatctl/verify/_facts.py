@@ -39,6 +39,7 @@ Rules (the statement each verifier checks):
 from __future__ import annotations
 
 from collections.abc import Callable
+from functools import lru_cache
 
 import sympy as sp
 
@@ -170,6 +171,11 @@ def _v_constraint(f: SignFact, d: Domain) -> bool:
 
 def affine_in_constraint(e: sp.Expr, g: sp.Expr, symbols) -> tuple[sp.Expr, sp.Expr] | None:
     """(a, b) numbers with e == a*g + b identically (polynomials in ``symbols``), or None."""
+    return _affine_in_constraint(e, g, tuple(symbols))
+
+
+@lru_cache(maxsize=4096)
+def _affine_in_constraint(e: sp.Expr, g: sp.Expr, symbols) -> tuple[sp.Expr, sp.Expr] | None:
     a = sp.Dummy("a")
     try:
         poly = sp.Poly(sp.expand(e - a * g), *symbols)

@@ -93,7 +93,7 @@ def _linear_in(e: sp.Expr, atom: sp.Expr) -> tuple[sp.Expr, sp.Expr] | None:
 
 
 def _candidates(e: sp.Expr) -> list[sp.Expr]:
-    out = [a for a in e.atoms(sp.log, *_INCREASING_ON_R)]
+    out = list(e.atoms(sp.log, *_INCREASING_ON_R))
     out += [p for p in e.atoms(sp.Pow) if p.exp.is_Rational and not p.exp.is_Integer
             and p.exp > 0]
     return sorted(out, key=sp.default_sort_key)
@@ -163,7 +163,9 @@ def _kernels(F: sp.Expr) -> list[tuple[sp.Expr, int, MonotoneForm | None]]:
     """(d, sign of the number, form): F has the sign of that number times d."""
     out: list[tuple[sp.Expr, int, MonotoneForm | None]] = [(F, 1, None)]
     for form in monotone_forms(F):
-        out.append((form.kernel, 1 if _holds(form.coefficient > 0) else -1, form))
+        c = _sign_of_number(form.coefficient)
+        if c in (Sign.POSITIVE, Sign.NEGATIVE):
+            out.append((form.kernel, 1 if c == Sign.POSITIVE else -1, form))
     return out
 
 
@@ -181,9 +183,10 @@ def sector_kernels(A: sp.Expr, B: sp.Expr) -> list[tuple[int, tuple[MonotoneForm
                 ratio = sp.cancel(sp.together(da / db))
             except (ZeroDivisionError, TypeError, ValueError):
                 continue
-            if not (_number(ratio) and ratio != 0):
+            r = _sign_of_number(ratio) if _number(ratio) else None
+            if r not in (Sign.POSITIVE, Sign.NEGATIVE):
                 continue
-            sign = sa * sb * (1 if _holds(ratio > 0) else -1)
+            sign = sa * sb * (1 if r == Sign.POSITIVE else -1)
             out.append((sign, tuple(f for f in (fa, fb) if f is not None)))
     return out
 
@@ -302,9 +305,9 @@ def zero_kernel(e: sp.Expr) -> tuple[str, sp.Expr] | None:
     """(rule, d): e == 0 exactly where d == 0 (``monotone-zero``, ``convex-zero``)."""
     for form in monotone_forms(e):
         return "monotone-zero", form.kernel
-    for form in (convex_form(e), convex_form(-e)):   # -e: the same zeros
-        if form is not None and _sign_of_number(form.minimum) == Sign.ZERO:
-            return "convex-zero", form.at_minimum
+    for convex in (convex_form(e), convex_form(-e)):   # -e: the same zeros
+        if convex is not None and _sign_of_number(convex.minimum) == Sign.ZERO:
+            return "convex-zero", convex.at_minimum
     return None
 
 

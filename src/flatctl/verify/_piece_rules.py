@@ -153,13 +153,17 @@ def piece_domain(domain: Domain, s: sp.Expr, rel: str) -> Domain | None:
         v, a, b = affine
         root = -b / a
         lo, hi = domain.interval(v)
-        up = {">=": True, ">": True, "<=": False, "<": False}.get(_FLIP[rel] if a < 0 else rel)
-        if up is None or up:
-            lo = root if lo == -sp.oo or bool(root > lo) else lo
-        if up is None or not up:
-            hi = root if hi == sp.oo or bool(root < hi) else hi
-        if lo != -sp.oo and hi != sp.oo and (bool(lo > hi) or (lo == hi and rel in ("<", ">"))):
+        # s REL 0 as a relation of v to the root: v >= root ("up"), v <= root, or v = root
+        r = _FLIP[rel] if bool(a < 0) else rel
+        if r in (">=", ">", "==") and (lo == -sp.oo or bool(root > lo)):
+            lo = root
+        if r in ("<=", "<", "==") and (hi == sp.oo or bool(root < hi)):
+            hi = root
+        if lo != -sp.oo and hi != sp.oo and bool(lo > hi):
             return None
+        if (r == ">" and hi != sp.oo and bool(hi <= root)) or \
+                (r == "<" and lo != -sp.oo and bool(lo >= root)):
+            return None     # v > root with v <= hi <= root, or v < root with v >= lo >= root
         bounds[v] = (lo, hi)
     return dataclasses.replace(domain, bounds=bounds, constraints=tuple(cons),
                                strict=tuple(strict),

@@ -75,8 +75,8 @@ def _lines(node, indent: str, sign: Sign):
         facts = "; ".join(f.sentence() for f in node.split.facts)
         yield f"{indent}{sp.sstr(node.expr)} {sign.value}: {facts}"
         return
-    rels = [r for r in PIECES[node.kind]]
-    yield f"{indent}split on the sign of {sp.sstr(node.switch)} ({', '.join(rels)} 0)"
+    rels = ", ".join(PIECES[node.kind])
+    yield f"{indent}split on the sign of {sp.sstr(node.switch)} ({rels} 0)"
     for child in node.children:
         yield from _lines(child, indent + "  ", sign)
 
@@ -143,7 +143,7 @@ def cases_zero_set(target: sp.Expr, tree: CaseSplit | CaseLeaf, unknowns, domain
                 state["notes"].append(sub.note)
             return Node((expr, *extra), (),
                         Step("sum-of-squares", expr, tuple(terms), tuple(facts)), (sub.root,))
-        children = []
+        children: list[Node] = []
         for rel in PIECES[node.kind]:
             piece = piece_domain(dom, node.switch, rel)
             if piece is None:

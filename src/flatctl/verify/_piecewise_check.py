@@ -46,8 +46,8 @@ def _node(node, expr, domain: Domain, sign: Sign, count) -> tuple[bool, str]:
         return False, "not a case split"
     if not splits(expr, node.switch):
         return False, f"the sign of {node.switch} decides no piecewise term"
-    pieces = [(piece_domain(domain, node.switch, rel), rel) for rel in PIECES[node.kind]]
-    pieces = [(d, rel) for d, rel in pieces if d is not None]
+    pieces = [(d, rel) for rel in PIECES[node.kind]
+              if (d := piece_domain(domain, node.switch, rel)) is not None]
     if len(node.children) != len(pieces):
         return False, f"{len(node.children)} pieces given, {len(pieces)} nonempty ones exist"
     for child, (piece, rel) in zip(node.children, pieces):

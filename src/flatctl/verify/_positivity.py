@@ -108,23 +108,28 @@ def find_multiplier_sos(target: sp.Expr, states, center, *, margin="auto", faces
     return None
 
 
-def _rational_zeros(poly: sp.Expr, states, deadline) -> list[tuple[sp.Rational, ...]]:
-    """Exact rational zeros of ``poly`` (>= 0) near local minima from a grid of starts."""
+def _rational_zeros(poly: sp.Expr, states, deadline) -> list[tuple[sp.Rational, ...]] | None:
+    """Exact rational zeros of ``poly`` near local minima from a grid of starts; None when
+    a start runs to a negative value (then ``poly`` is not >= 0: no certificate)."""
     from scipy.optimize import minimize
     f = sp.lambdify(states, poly, "numpy")
     grad = sp.lambdify(states, [sp.diff(poly, s) for s in states], "numpy")
     scale = max(abs(float(c)) for c in sp.Poly(poly, *states).coeffs()) or 1.0
     found: list[tuple[sp.Rational, ...]] = []
-    for start in itertools.product(_GRID, repeat=len(states)):
-        if deadline is not None and time.monotonic() > deadline:
-            break
-        res = minimize(lambda p: float(f(*p)) / scale, np.array(start, dtype=float),
-                       jac=lambda p: np.array(grad(*p), dtype=float) / scale, method="BFGS")
-        if not (np.all(np.isfinite(res.x)) and res.fun < _ZERO_TOL):
-            continue
-        point = tuple(sp.Rational(Fraction(float(v)).limit_denominator(64)) for v in res.x)
-        if point not in found and poly.xreplace(dict(zip(states, point))) == 0:
-            found.append(point)
+    with np.errstate(all="ignore"):
+        for start in itertools.product(_GRID, repeat=len(states)):
+            if deadline is not None and time.monotonic() > deadline:
+                break
+            res = minimize(lambda p: float(f(*p)) / scale, np.array(start, dtype=float),
+                           jac=lambda p: np.array(grad(*p), dtype=float) / scale,
+                           method="BFGS")
+            if not np.isfinite(res.fun) or res.fun < -_ZERO_TOL:
+                return None
+            if not (np.all(np.isfinite(res.x)) and res.fun < _ZERO_TOL):
+                continue
+            point = tuple(sp.Rational(Fraction(float(v)).limit_denominator(64)) for v in res.x)
+            if point not in found and poly.xreplace(dict(zip(states, point))) == 0:
+                found.append(point)
     return found
 
 

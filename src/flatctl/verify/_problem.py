@@ -9,7 +9,8 @@ and V-dot = grad(V) . f(x, law(x)); and builds the exact
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+import dataclasses
+from dataclasses import dataclass
 from typing import Any
 
 import sympy as sp
@@ -44,7 +45,7 @@ class Problem:
     notes: tuple[str, ...] = ()
     enclosure: Any = None   # EnclosureCertificate: box around the sublevel component
     #: methods whose back end failed (see :func:`flatctl.verify._budget.attempt`)
-    failures: list = field(default_factory=list, compare=False, repr=False)
+    failures: list = dataclasses.field(default_factory=list, compare=False, repr=False)
 
     @property
     def states(self) -> tuple[sp.Symbol, ...]:

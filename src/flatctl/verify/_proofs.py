@@ -368,6 +368,7 @@ def _vdot_zero_set(pb: Problem, sign: Claim) -> ZeroSet | None:
     if "vdot zero set" in sign.extra:      # solved once for definiteness and LaSalle
         return sign.extra["vdot zero set"]
     cert = sign.certificate
+    zs: ZeroSet | None
     if isinstance(cert, ByCases):
         zs = cases_zero_set(cert.target, cert.tree, pb.states, pb.domain, center=pb.eq)
     else:
@@ -394,8 +395,9 @@ def vdot_definite_claim(pb: Problem, sign: Claim) -> Claim:
         gram = attempt("V-dot < 0 by a sum of squares with a margin", _gram, pb, pb.vdot, True,
                        margin="auto", deadline=None, failures=pb.failures)
         if gram is not None and gram.sos.margin > 0:
+            scaled = "" if gram.denominator == 1 else f" * ({sp.sstr(gram.denominator)})"
             return Claim(DEF, statement, True, gram, method="sum of squares with a margin",
-                         note=f"V-dot <= -{gram.sos.margin} |x - x_eq|^2")
+                         note=f"-V-dot{scaled} >= {gram.sos.margin} |x - x_eq|^2")
     note = ("V-dot vanishes at " + str(dict(zp.point))) if zp else "undecided"
     return Claim(DEF, statement, False if zp else None, zp, method="zero set of V-dot",
                  note=note)

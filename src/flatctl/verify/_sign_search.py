@@ -115,38 +115,35 @@ def _add_fact(e: sp.Add, domain: Domain) -> SignFact | None:
 
 
 # ---------------------------------------------------------------- monotone and convex
-def _domain_part(form, domain: Domain) -> SignFact | None | bool:
-    """The fact the form's domain needs (w > 0 for log, w >= 0 for a root); True when it
-    needs none, None when it is not shown."""
+def _domain_parts(form, domain: Domain) -> tuple[SignFact, ...] | None:
+    """The facts the form's domain needs (w > 0 for log, w >= 0 for a root; none for the
+    others), or None when they are not shown."""
     if form.needs is None:
-        return True
+        return ()
     fact = find_fact_with_sign(form.inner, form.needs, domain)
-    return fact
+    return None if fact is None else (fact,)
 
 
 def _monotone_fact(e: sp.Expr, domain: Domain) -> SignFact | None:
     """e = c*(h(w) - h(w0)) signed like c*(w - w0) (rule ``monotone``)."""
     for form in monotone_forms(e):
-        need = _domain_part(form, domain)
+        need = _domain_parts(form, domain)
         kernel = find_fact(form.kernel, domain)
-        if need is None or kernel is None:
-            continue
         c_sign = _sign_of_number(form.coefficient)
-        if c_sign is None:
+        if need is None or kernel is None or c_sign is None:
             continue
-        parts = (kernel,) if need is True else (kernel, need)
         return SignFact(e, _combine_product([c_sign, kernel.sign]), "monotone",
-                        parts)  # type: ignore[arg-type]
+                        (kernel, *need))
     return None
 
 
 def _monotone_sector(u: sp.Expr, g: sp.Expr, domain: Domain) -> SignFact | None:
     """u*g >= 0 (or <= 0) when u and g have the sign of one d (rule ``sector``)."""
     for sign, forms in sector_kernels(u, g):
-        needs = [_domain_part(f, domain) for f in forms]
+        needs = [_domain_parts(f, domain) for f in forms]
         if any(n is None for n in needs):
             continue
-        parts = tuple(n for n in needs if isinstance(n, SignFact))
+        parts = tuple(p for n in needs if n is not None for p in n)
         return SignFact(sp.Mul(u, g), Sign.NONNEGATIVE if sign > 0 else Sign.NONPOSITIVE,
                         "sector", parts)
     return None
