@@ -14,6 +14,7 @@ import numpy as np
 
 from ._common import EXIT_OK, UsageError, emit, load_system_arg, parse_floats, parse_range
 from ._edges import HelpFormatter, check_output_file, warn
+from ..symbolic import short
 from ._params import require_params, resolve_params
 
 if TYPE_CHECKING:  # CasADi loads only when a command needs it
@@ -25,8 +26,12 @@ __all__ = ["cmd_plan", "plan_json", "plan_report", "register", "same_place"]
 def plan_json(traj: Trajectory) -> dict:
     """The JSON document of ``flatctl plan --json``: tf, cost, status, iterations,
     solve_seconds, build_seconds, time, states {name: list}, inputs {name: list}
-    (and the problem)."""
-    return traj.to_json()
+    (and the problem), and ``constraint_margins``: each named constraint's worst value on
+    a 10x resampling (<= 0 holds for an inequality; |g| for an equality)."""
+    from ..planning import constraint_margins
+    out = traj.to_json()
+    out["constraint_margins"] = constraint_margins(traj)
+    return out
 
 
 def plan_report(traj: Trajectory) -> str:
@@ -38,6 +43,10 @@ def plan_report(traj: Trajectory) -> str:
         tf = "free" if pb.tf is None else f"fixed {pb.tf:g} s"
         lines.append(f"  problem: {pb.method}, N = {pb.N}, tf {tf}, time_weight "
                      f"{pb.time_weight:g}, x0 {dict(pb.x0 or {})}, xf {dict(pb.xf or {})}")
+        if pb.cost is not None or pb.terminal_cost is not None:
+            lines.append(f"  cost: integral of {short(str(pb.cost or 'u R u'), 60)}"
+                         + (f" + {short(str(pb.terminal_cost), 40)} at tf"
+                            if pb.terminal_cost is not None else ""))
     lines.append(f"  IPOPT: {st.get('status')} in {st.get('iterations')} iterations; solve "
                  f"{1e3 * st.get('solve_seconds', np.nan):.1f} ms, build "
                  f"{1e3 * st.get('build_seconds', np.nan):.1f} ms; max violation "
@@ -58,6 +67,15 @@ def plan_report(traj: Trajectory) -> str:
             gap = np.min(np.hypot(x[ix] - cx, x[iy] - cy)) - r
             lines.append(f"  obstacle ({cx:g}, {cy:g}, r={r:g}): min clearance {gap:.4g} "
                          "(10x resampling)")
+    if isinstance(pb, OCPProblem) and pb.constraints:
+        from ..planning import constraint_margins
+        margins = constraint_margins(traj)
+        for c in pb.constraints:
+            holds = "holds" if margins[c.name] <= 1e-6 else \
+                "exceeded between the nodes and midpoints the NLP enforces: a larger N"
+            what = "max g" if c.kind == "le" else "max |g|"
+            lines.append(f"  {c.where} constraint {c.name} ({short(c.text, 40)}): {what} "
+                         f"{margins[c.name]:.3g} on a 10x resampling ({holds})")
     return "\n".join(lines)
 
 
@@ -115,7 +133,10 @@ def _problem(args, sys_, model) -> dict:
                          f"about N * {sys_.nstates + sys_.ninputs} variables). Fix: a "
                          "smaller --N.")
     tf = args.tf if args.tf is not None else None if spec is None else spec.tf
-    return {"x0": x0, "xf": xf, "bounds": bounds, "N": N, "tf": tf}
+    objectives = {} if spec is None else spec.objectives()
+    if args.time_weight is not None:
+        objectives["time_weight"] = args.time_weight
+    return {"x0": x0, "xf": xf, "bounds": bounds, "N": N, "tf": tf, "objectives": objectives}
 
 
 def cmd_plan(args) -> int:
@@ -136,8 +157,8 @@ def cmd_plan(args) -> int:
         raise UsageError("--tf-guess is the first guess of a free final time; the final time "
                          "is fixed here (--tf or the file's [plan] tf). Fix: drop one of them.")
     traj = plan(sys_, problem["x0"], problem["xf"], bounds=problem["bounds"], N=problem["N"],
-                tf=problem["tf"], time_weight=args.time_weight, obstacles=obstacles,
-                method=args.method, params=params, tf_guess=args.tf_guess)
+                tf=problem["tf"], obstacles=obstacles, method=args.method, params=params,
+                tf_guess=args.tf_guess, **problem["objectives"])
     if args.plot:
         from ..plot import plot_trajectory
         plot_trajectory(traj, bounds=problem["bounds"], obstacles=obstacles, path=args.plot,
@@ -151,7 +172,10 @@ def register(sub) -> None:
         "plan", help="open-loop reference by an optimal control problem (CasADi + IPOPT)",
         formatter_class=HelpFormatter,
         description="Plan an open-loop reference from x0 to xf: minimum time and effort "
-        "(time_weight * tf + integral of u'u) under bounds and disc obstacles, by RK4 "
+        "(time_weight * tf + integral of u'u) under bounds and disc obstacles -- or the cost, "
+        "constraints and final conditions a model file's [plan] writes (cost, "
+        "terminal_cost, Q, R, x_ref, u_ref, P_f, xf_bounds, xf_weight, [plan.constraints], "
+        "[plan.terminal_constraints]) -- by RK4 "
         "multiple shooting or Hermite-Simpson collocation, solved by IPOPT; both driving "
         "directions are tried and the cheaper kept. For a model file the problem comes from "
         "its [plan] section, and the options below override it key by key. Exit status 1 "
@@ -166,8 +190,9 @@ def register(sub) -> None:
                    "overrides the file's [plan] bounds)")
     p.add_argument("--tf", type=float, default=None,
                    help="fixed final time, s (default: the file's [plan] tf, else free)")
-    p.add_argument("--time-weight", type=float, default=1.0,
-                   help="weight of tf in the cost (free tf)")
+    p.add_argument("--time-weight", type=float, default=None,
+                   help="weight of tf in the cost (free tf; default: the file's [plan] "
+                   "time_weight, else 1)")
     p.add_argument("--tf-guess", type=float, default=None, metavar="S",
                    help="free tf: the final time of the first guess, s (default: from the "
                    "model's distances and limits, then a short sweep)")

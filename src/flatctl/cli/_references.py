@@ -165,4 +165,4 @@ def planned_reference(model, values, command: str):
         warn(command, f"[plan] of {model.source!r}: the goal xf equals the start x0, so the "
              "reference stays put. Fix: a different xf.")
     return plan(model.system, dict(spec.x0), dict(spec.xf), bounds=dict(spec.bounds), N=spec.N,
-                tf=spec.tf, params=params)
+                tf=spec.tf, params=params, **spec.objectives())

@@ -1,7 +1,8 @@
 """Open-loop planning (stage 7 of the pipeline): the reference x_d(t), u_d(t).
 
 Owns the validated optimal control problem (:class:`OCPProblem`: bounds, N, tf fixed or
-free, cost weights, disc obstacles, boundary conditions), its transcriptions (RK4
+free, the cost and named constraints as users write them, disc obstacles, boundary
+conditions fixed, free, boxed or soft), its transcriptions (RK4
 multiple shooting, Hermite-Simpson collocation), the initial guesses (straight lines,
 both driving directions), the planner built once and re-solved warm
 (:class:`Planner`, :func:`plan`, CasADi + IPOPT), and :class:`Trajectory`, which
@@ -17,6 +18,7 @@ May import: :mod:`flatctl.errors`, :mod:`flatctl.symbolic`, :mod:`flatctl.verify
 
 from ._planner import ACCEPTED_STATUS, FEASIBILITY_TOL, Planner, plan
 from ._problem import OCPProblem, check_boundary
+from ._terms import constraint_margins
 from ._trajectory import Trajectory, flat_outputs
 from ._transcription import INTERPOLATION, METHODS
 
@@ -29,6 +31,7 @@ __all__ = [
     "Planner",
     "Trajectory",
     "check_boundary",
+    "constraint_margins",
     "flat_outputs",
     "plan",
 ]

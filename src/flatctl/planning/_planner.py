@@ -2,10 +2,13 @@
 
 Designs x_d(t), u_d(t) for the tracker (3.2)/(3.4) by solving
 
-    minimize    time_weight * tf + integral_0^tf u' R u dt      (free tf; no time term
-    over x, u, tf                                                 when tf is fixed)
-    subject to  dx/dt = f(x, u, p),  x(0) = x0,  x(tf) = xf  (all states or a subset),
-                lo <= x, u <= hi  (by name),  |(x, y) - c_j| >= r_j + margin  (discs),
+    minimize    integral_0^tf L(x, u, t) dt + phi(x(tf), tf) + time_weight * tf
+    over x, u, tf    (L default u' R u; phi adds P_f / xf_weight on a soft final state;
+                      the time term only when tf is free)
+    subject to  dx/dt = f(x, u, p),  x(0) = x0,  x(tf) = xf  (all states, a subset, a box
+                xf_bounds, or soft), lo <= x, u <= hi  (by name), named path constraints
+                g(x, u, t) <= 0 or == 0 (disc obstacles among them), named terminal
+                constraints on x(tf), tf,
 
 transcribed by RK4 multiple shooting or Hermite-Simpson collocation
 (:mod:`flatctl.planning._transcription`) into one NLP that IPOPT solves. The NLP is built once
@@ -34,6 +37,7 @@ from ..symbolic import System, integrator_inputs, integrator_states, planar_stru
 from ._problem import OCPProblem, check_boundary
 from ._trajectory import Trajectory
 from ._guesses import fill_ends, guess_directions, straight_line_guess
+from ._terms import Rows, constraint_rows, nlp_cost, obstacle_constraints, soft_states
 from ._transcription import INTERPOLATION, Layout, interval_maps
 
 __all__ = ["ACCEPTED_STATUS", "FEASIBILITY_TOL", "Planner", "plan"]
@@ -104,6 +108,28 @@ class Planner:
         about 3.3e-3 at r = 0.5, below the default 0.01.
     max_iter : int
         IPOPT's iteration limit per attempt.
+    cost : str or sympy expression, optional
+        The running cost L(x, u, t) in the model's names (``t`` is time), replacing the
+        default integral of u' R u; text is read by the safe parser.
+    terminal_cost : str or sympy expression, optional
+        phi(x(tf), tf) in the states, parameters and ``tf``.
+    Q, x_ref, u_ref : optional
+        The quadratic shorthand L = (x - x_ref)' Q (x - x_ref) + (u - u_ref)' R (u - u_ref)
+        (Q, R symmetric positive semidefinite; references as sequences or by name).
+    P_f : array_like, optional
+        Makes the final state soft: (x(tf) - xf)' P_f (x(tf) - xf) joins the cost over the
+        states xf gives, and x(tf) is no longer forced to xf.
+    constraints, terminal_constraints : mapping, optional
+        ``{name: "g <= h" | "g >= h" | "g == h"}``: path constraints (every node and
+        interval midpoint) in states, inputs, parameters and ``t``; terminal ones in the
+        final state, parameters and ``tf``. Their names appear in the messages of an
+        infeasible problem.
+    xf_bounds : mapping, optional
+        ``{state: (lo, hi)}``: the final state in a box (the state may be left out of
+        xf).
+    xf_weight : mapping, optional
+        ``{state: weight}``: these final states are soft, weight * (x_i(tf) - xf_i)**2
+        joins the cost.
     tf_guess : float, optional
         Free tf: the final time of the initial guesses. Default: from the model's own
         scales -- the straight-line distance over 80 % of the speed limit for a planar
@@ -124,10 +150,17 @@ class Planner:
                  tf: float | None = None, time_weight: float = 1.0, R=None,
                  obstacles: Sequence = (), method: str = "multiple-shooting",
                  params: Mapping | None = None, obstacle_margin: float = 0.01,
-                 max_iter: int = 1000, tf_guess: float | None = None):
+                 max_iter: int = 1000, tf_guess: float | None = None, cost=None,
+                 terminal_cost=None, Q=None, x_ref=None, u_ref=None, P_f=None,
+                 constraints: Mapping | None = None,
+                 terminal_constraints: Mapping | None = None,
+                 xf_bounds: Mapping | None = None, xf_weight: Mapping | None = None):
         self.problem = OCPProblem.create(
             sys, bounds=bounds, N=N, tf=tf, time_weight=time_weight, R=R, obstacles=obstacles,
-            method=method, params=params, obstacle_margin=obstacle_margin)
+            method=method, params=params, obstacle_margin=obstacle_margin, cost=cost,
+            terminal_cost=terminal_cost, Q=Q, x_ref=x_ref, u_ref=u_ref, P_f=P_f,
+            constraints=constraints, terminal_constraints=terminal_constraints,
+            xf_bounds=xf_bounds, xf_weight=xf_weight)
         self._max_iter = int(max_iter)
         if tf_guess is not None and (isinstance(tf_guess, bool) or not isinstance(
                 tf_guess, (int, float)) or not 0 < tf_guess < np.inf):
@@ -144,24 +177,25 @@ class Planner:
     def _build(self) -> None:
         pb = self.problem
         sys, N = pb.system, pb.N
-        n, m = sys.nstates, sys.ninputs
+        n, m, npar = sys.nstates, sys.ninputs, len(sys.parameters)
         self.layout = lay = Layout(n, m, N, pb.tf is None)
         w = ca.SX.sym("w", lay.size)
-        P = ca.SX.sym("p", 2 * n + len(sys.parameters))
+        # parameters: x0, xf, the model's parameters, and which xf entries are given
+        P = ca.SX.sym("p", 3 * n + npar)
+        x0p, xfp, pp, given = P[:n], P[n:2 * n], P[2 * n:2 * n + npar], P[2 * n + npar:]
         X, U, T = lay.unpack(w)
         tf = T if pb.tf is None else pb.tf
         h = tf / N
-        defects, mids = interval_maps(sys, pb.method, X, U, P[2 * n:], h)
-        g = [ca.vec(defects), X[:, 0] - P[:n], X[:, N] - P[n:2 * n]]
-        if pb.obstacles:
-            ix, iy = sys.state_names.index("x"), sys.state_names.index("y")
-            pts = ca.horzcat(X[[ix, iy], :], mids[[ix, iy], :])
-            for cx, cy, r in pb.obstacles:
-                g.append(((pts[0, :] - cx) ** 2 + (pts[1, :] - cy) ** 2
-                          - (r + pb.obstacle_margin) ** 2).T)
-        cost = h * ca.sum1(ca.sum2(U * ca.mtimes(ca.DM(pb.R), U)))
-        if pb.tf is None:
-            cost = cost + pb.time_weight * T
+        defects, mids = interval_maps(sys, pb.method, X, U, pp, h)
+        g = [ca.vec(defects), X[:, 0] - x0p, X[:, N] - xfp]
+        self._rows = [Rows("dynamics", 0, n * N, "eq"), Rows("x(0)", n * N, n * N + n, "eq"),
+                      Rows("x(tf)", n * N + n, n * N + 2 * n, "eq")]
+        pieces, named = constraint_rows(
+            pb, X, U, T, pp, mids, n * N + 2 * n,
+            obstacle_constraints(sys, pb.obstacles, pb.obstacle_margin))
+        g += pieces
+        self._rows += named
+        cost = nlp_cost(pb, X, U, T, pp, given, xfp, mids, h)
         g = ca.vertcat(*g)
         # IPOPT needs a dense objective: a structurally zero one (R = 0 and a fixed tf) is
         # a feasibility problem, stored as an explicit 0
@@ -170,7 +204,7 @@ class Planner:
         self._check = ca.Function("check", [w, P], [g, cost]).expand()
         self._solver = self._nlpsol({})
         self._lbx, self._ubx = self._variable_bounds()
-        self._n_dyn, self._n_obs = n * N, g.numel() - n * N - 2 * n
+        self._soft = soft_states(pb)
 
     def _nlpsol(self, extra: dict) -> ca.Function:
         opts: dict[str, Any] = {"expand": True, "print_time": False,
@@ -187,6 +221,9 @@ class Planner:
             group, names = (0, sys.state_names) if name in sys.state_names else \
                 (1, sys.input_names)
             lo[group][names.index(name)], hi[group][names.index(name)] = a, b
+        for name, (a, b) in pb.xf_bounds.items():       # x(tf) in a box
+            i = sys.state_names.index(name)
+            lo[0][i, -1], hi[0][i, -1] = max(lo[0][i, -1], a), min(hi[0][i, -1], b)
         self._box = (lo, hi)
         return lay.pack(lo[0], lo[1], _TF_MIN), lay.pack(hi[0], hi[1], np.inf)
 
@@ -230,8 +267,7 @@ class Planner:
         sys = self.problem.system
         x0v, xfv = check_boundary(sys, x0, "x0"), check_boundary(sys, xf, "xf")
         problem = self.problem.with_boundary(x0v, xfv)
-        p = np.concatenate([np.nan_to_num(x0v), np.nan_to_num(xfv),
-                            list(self.problem.params.values())])
+        p = self._parameters(x0v, xfv)
         lbg, ubg = self._constraint_bounds(x0v, xfv)
         start, attempts = time.perf_counter(), []
         if warm and guess is None and self._last is not None:
@@ -250,18 +286,33 @@ class Planner:
         ok = [a for a in attempts if a.ok]
         seconds = time.perf_counter() - start
         if not ok:
-            raise self._failure(attempts, seconds)
+            raise self._failure(attempts, seconds, p, lbg, ubg)
         best = min(ok, key=lambda a: a.cost)
         self._last = best
         return self._trajectory(best, attempts, seconds, problem)
 
     def _constraint_bounds(self, x0v, xfv) -> tuple[np.ndarray, np.ndarray]:
-        free = lambda v: np.where(np.isnan(v), np.inf, 0.0)
-        lbg = np.concatenate([np.zeros(self._n_dyn), -free(x0v), -free(xfv),
-                              np.zeros(self._n_obs)])
-        ubg = np.concatenate([np.zeros(self._n_dyn), free(x0v), free(xfv),
-                              np.full(self._n_obs, np.inf)])
+        """lbg, ubg: dynamics and the given boundary values exact (free and soft final
+        states open), named constraints by kind."""
+        size = self._rows[-1].stop
+        lbg, ubg = np.zeros(size), np.zeros(size)
+        open0 = np.isnan(x0v)
+        openf = np.isnan(xfv) | self._soft
+        for rows, opened in ((self._rows[1], open0), (self._rows[2], openf)):
+            lbg[rows.start:rows.stop] = np.where(opened, -np.inf, 0.0)
+            ubg[rows.start:rows.stop] = np.where(opened, np.inf, 0.0)
+        for r in self._rows[3:]:
+            if r.kind == "le":
+                lbg[r.start:r.stop] = -np.inf
+            for row, opened in ((r.start, open0), (r.last, openf)):
+                if r.states and not np.any(opened[list(r.states)]):
+                    lbg[row], ubg[row] = -np.inf, np.inf    # a constant, checked before
         return lbg, ubg
+
+    def _parameters(self, x0v, xfv) -> np.ndarray:
+        return np.concatenate([np.nan_to_num(x0v), np.nan_to_num(xfv),
+                               list(self.problem.params.values()),
+                               (~np.isnan(xfv)).astype(float)])
 
     def _speed_bounds(self) -> tuple[float, float]:
         st, sys = planar_structure(self.problem.system), self.problem.system
@@ -354,24 +405,59 @@ class Planner:
         worst = max(float(np.max(np.maximum(a, 0.0), initial=0.0)) for a in parts)
         return worst if np.all(np.isfinite(g)) else np.inf
 
-    def _failure(self, attempts: list[_Attempt], seconds: float) -> SolveError:
+    def constraint_report(self, w, p, lbg, ubg, tol: float = FEASIBILITY_TOL) -> dict:
+        """``{"violated": {name: by}, "active": [names]}`` at the decision vector ``w``:
+        the named constraints (and the dynamics, x(0), x(tf), bounds by variable) that
+        are violated by more than ``tol`` or hold with equality within ``tol``
+        (inequalities only; equalities are active by definition and left out)."""
+        violated, active = {}, []
+        if not np.all(np.isfinite(w)):
+            return {"violated": {"iterate": float("inf")}, "active": []}
+        g = np.array(self._check(w, p)[0], dtype=float).ravel()
+        for r in self._rows:
+            sl = slice(r.start, r.stop)
+            worst = float(np.max(np.maximum(np.maximum(lbg[sl] - g[sl], g[sl] - ubg[sl]),
+                                            0.0), initial=0.0))
+            if worst > tol:
+                violated[r.name] = worst
+            elif r.kind == "le" and np.any(g[sl] > ubg[sl] - tol):
+                active.append(r.name)
+        X, U, _ = self.layout.unpack(w)
+        sys, (lo, hi) = self.problem.system, self._box
+        for group, (names, V) in enumerate(((sys.state_names, X), (sys.input_names, U))):
+            for i, name in enumerate(names):
+                below, above = lo[group][i] - V[i], V[i] - hi[group][i]
+                worst = float(np.max(np.maximum(np.maximum(below, above), 0.0)))
+                if worst > tol:
+                    violated[f"bound {name}"] = worst
+                elif np.any(np.abs(below) <= tol) or np.any(np.abs(above) <= tol):
+                    active.append(f"bound {name}")
+        return {"violated": violated, "active": active}
+
+    def _failure(self, attempts: list[_Attempt], seconds: float, p, lbg, ubg) -> SolveError:
         best = min(attempts, key=lambda a: (a.violation, a.cost))
         lines = [f"{a.label}: IPOPT {a.status} after {a.iterations} iterations, max "
                  f"violation {a.violation:.3g}" for a in attempts]
+        report = self.constraint_report(best.w, p, lbg, ubg)
+        named = ("; at the best iterate (" + best.label + ") violated: "
+                 + (", ".join(f"{k} (by {v:.3g})" for k, v in report["violated"].items())
+                    or "none") + "; active: " + (", ".join(report["active"]) or "none"))
         pb = self.problem
         tf = "free" if pb.tf is None else f"{pb.tf:g} s"
         return SolveError(
             f"No feasible trajectory for {pb.system.name!r} (tf {tf}, N = {pb.N}, "
-            f"{pb.method}); attempts: " + "; ".join(lines) + f". Accepted: status in "
+            f"{pb.method}); attempts: " + "; ".join(lines) + named + f". Accepted: status in "
             f"{ACCEPTED_STATUS} and violation <= {FEASIBILITY_TOL}. Fix: "
             + ("a final time guess (tf_guess=..., CLI --tf-guess S), a fixed final time "
                "(tf=..., CLI --tf S), a larger time weight (time_weight=..., CLI "
                "--time-weight W), or looser bounds" if pb.tf is None else
                "a longer fixed final time (tf=..., CLI --tf S), a free final time "
                "(tf=None, CLI: without --tf), or looser bounds")
-            + (", or obstacles moved" if pb.obstacles else "") + ".",
+            + (", or obstacles moved" if pb.obstacles else "")
+            + (", or the named constraints loosened" if pb.constraints else "") + ".",
             status=best.status,
             stats={"attempts": [_attempt_stats(a) for a in attempts],
+                   "violated": report["violated"], "active": report["active"],
                    "solve_seconds": seconds, "build_seconds": self.build_seconds})
 
     def _trajectory(self, best: _Attempt, attempts, seconds, problem) -> Trajectory:
@@ -400,10 +486,13 @@ def plan(sys: System, x0, xf, *, bounds: Mapping | None = None, N: int = 50,
          tf: float | None = None, time_weight: float = 1.0, R=None,
          obstacles: Sequence = (), method: str = "multiple-shooting", guess=None,
          params: Mapping | None = None, obstacle_margin: float = 0.01,
-         tf_guess: float | None = None) -> Trajectory:
+         tf_guess: float | None = None, **objectives) -> Trajectory:
     """Plan an open-loop reference from x0 to xf: build a :class:`Planner` and solve.
 
-    See :class:`Planner` for the parameters and :meth:`Planner.solve` for ``guess``.
+    See :class:`Planner` for the parameters (``objectives``: ``cost``,
+    ``terminal_cost``, ``Q``, ``x_ref``, ``u_ref``, ``P_f``, ``constraints``,
+    ``terminal_constraints``, ``xf_bounds``, ``xf_weight``) and :meth:`Planner.solve` for
+    ``guess``.
 
     Examples
     --------
@@ -415,6 +504,6 @@ def plan(sys: System, x0, xf, *, bounds: Mapping | None = None, N: int = 50,
     """
     planner = Planner(sys, bounds=bounds, N=N, tf=tf, time_weight=time_weight, R=R,
                       obstacles=obstacles, method=method, params=params,
-                      obstacle_margin=obstacle_margin, tf_guess=tf_guess)
+                      obstacle_margin=obstacle_margin, tf_guess=tf_guess, **objectives)
     return planner.solve(x0, xf, guess=guess)
 

@@ -14,9 +14,22 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
+import sympy as sp
 
 from ..errors import InputError, ModelError
-from ..symbolic import System, check_parameter_sign, plain_number, short
+from ..symbolic import (
+    Constraint,
+    System,
+    build_cost,
+    check_parameter_sign,
+    check_weight,
+    endpoint_violation,
+    named_constraints,
+    plain_number,
+    quadratic_cost,
+    short,
+    terminal_weight,
+)
 from ._transcription import METHODS
 
 __all__ = ["OCPProblem", "check_boundary"]
@@ -68,17 +81,7 @@ def _check_bounds(sys: System, bounds) -> dict[str, tuple[float, float]]:
 
 
 def _check_R(R, m: int) -> np.ndarray:
-    if R is None:
-        return np.eye(m)
-    arr = np.array(R, dtype=float)
-    arr = np.diag(arr) if arr.ndim == 1 and arr.size == m else arr
-    if arr.shape != (m, m) or not np.all(np.isfinite(arr)):
-        raise InputError(f"R must be a finite {m}x{m} matrix (or {m} diagonal entries), one "
-                         f"row per input; got shape {np.shape(R)}. Fix: e.g. np.eye({m}).")
-    if not np.allclose(arr, arr.T) or np.linalg.eigvalsh(arr).min() < -1e-12:
-        raise InputError(f"R must be symmetric positive semidefinite; got {arr.tolist()}. "
-                         "Fix: use (R + R.T)/2 with nonnegative eigenvalues.")
-    return arr
+    return np.eye(m) if R is None else check_weight(R, m, "R")
 
 
 def _check_obstacles(sys: System, obstacles) -> tuple[tuple[float, float, float], ...]:
@@ -112,6 +115,38 @@ def _check_params(sys: System, params) -> dict[str, float]:
     for p, v in values.items():
         check_parameter_sign(sys, p, v, f"params[{p!r}]")
     return values
+
+
+def _costs(sys, cost, terminal_cost, Q, R, x_ref, u_ref):
+    """(L, phi): the written costs or the quadratic shorthand's running cost; L None is
+    the default integral of u'Ru (R alone keeps that default)."""
+    quadratic = Q is not None or x_ref is not None or u_ref is not None
+    if cost is not None and R is not None:
+        raise ModelError("R weighs the default running cost u'Ru; with cost= given it would "
+                         "be ignored. Fix: write the input terms into cost, or drop R.")
+    if cost is not None and quadratic:
+        raise ModelError("give the running cost as cost= or as the quadratic shorthand (Q, "
+                         "x_ref, u_ref, R), not both. Fix: write the quadratic terms into "
+                         "cost, or drop cost.")
+    L, phi = build_cost(sys, cost, terminal_cost)
+    if quadratic:
+        L = quadratic_cost(sys, Q=Q, R=R, x_ref=x_ref, u_ref=u_ref)
+    return L, phi
+
+
+def _check_soft(sys: System, weights) -> dict[str, float]:
+    """``{state: weight > 0}``: final states reached softly (the weight times the squared
+    miss joins the terminal cost) instead of exactly."""
+    out = {}
+    for name, w in dict(weights or {}).items():
+        if name not in sys.state_names:
+            raise ModelError(f"xf_weight names {name!r}, not a state of {sys.name!r} "
+                             f"{list(sys.state_names)}. Fix: weight final states only.")
+        value = _finite(w, f"xf_weight[{name!r}]", "give a weight > 0")
+        if value <= 0:
+            raise InputError(f"xf_weight[{name!r}] must be > 0; got {w!r}.")
+        out[name] = value
+    return out
 
 
 def check_boundary(sys: System, value, which: str) -> np.ndarray:
@@ -180,12 +215,23 @@ class OCPProblem:
     params: Mapping[str, float] = field(default_factory=dict)
     x0: Mapping[str, float] | None = None
     xf: Mapping[str, float] | None = None
+    #: the running cost L(x, u, t) and terminal cost phi(x(tf), tf); None: the default
+    #: integral of u'Ru (L) and none (phi)
+    cost: sp.Expr | None = None
+    terminal_cost: sp.Expr | None = None
+    #: named path and terminal constraints (the disc obstacles among them)
+    constraints: tuple[Constraint, ...] = ()
+    #: final states kept in a box {state: (lo, hi)}, and softened {state: weight}
+    xf_bounds: Mapping[str, tuple[float, float]] = field(default_factory=dict)
+    xf_weight: Mapping[str, float] = field(default_factory=dict)
+    #: the weight of the miss x(tf) - xf in the terminal cost, or None
+    P_f: np.ndarray | None = None
 
     def __post_init__(self):
         R = np.array(self.R, dtype=float)
         R.setflags(write=False)
         object.__setattr__(self, "R", R)
-        for name in ("bounds", "params", "x0", "xf"):
+        for name in ("bounds", "params", "x0", "xf", "xf_bounds", "xf_weight"):
             value = getattr(self, name)
             if value is not None:
                 object.__setattr__(self, name, types.MappingProxyType(dict(value)))
@@ -194,7 +240,12 @@ class OCPProblem:
     def create(cls, sys: System, *, bounds: Mapping | None = None, N: int = 50,
                tf: float | None = None, time_weight: float = 1.0, R=None,
                obstacles: Sequence = (), method: str = "multiple-shooting",
-               params: Mapping | None = None, obstacle_margin: float = 0.01) -> OCPProblem:
+               params: Mapping | None = None, obstacle_margin: float = 0.01,
+               cost=None, terminal_cost=None, Q=None, x_ref=None, u_ref=None, P_f=None,
+               constraints: Mapping | None = None,
+               terminal_constraints: Mapping | None = None,
+               xf_bounds: Mapping | None = None,
+               xf_weight: Mapping | None = None) -> OCPProblem:
         """Validate every value (see :class:`flatctl.planning.Planner` for their meaning).
 
         Raises
@@ -213,14 +264,30 @@ class OCPProblem:
                              "motion from x0 is fixed by its dynamics). Fix: plan a model "
                              "with inputs, or simulate this one.")
         N, tf, weight, margin = _check_scalars(N, tf, time_weight, method, obstacle_margin)
+        L, phi = _costs(sys, cost, terminal_cost, Q, R, x_ref, u_ref)
+        named = (*named_constraints(sys, constraints, "path"),
+                 *named_constraints(sys, terminal_constraints, "terminal"))
+        if len({c.name for c in named}) != len(named):
+            raise ModelError("constraint names must be distinct across the path and terminal "
+                             "constraints. Fix: rename one.")
+        final_box = _check_bounds(sys, xf_bounds)
+        if set(final_box) - set(sys.state_names):
+            raise ModelError(f"xf_bounds bound final states only; got {sorted(final_box)}.")
+        soft = _check_soft(sys, xf_weight)
         return cls(sys, N, method, _check_bounds(sys, bounds), tf, weight,
                    _check_R(R, sys.ninputs), _check_obstacles(sys, obstacles), margin,
-                   _check_params(sys, params))
+                   _check_params(sys, params), cost=L, terminal_cost=phi, constraints=named,
+                   xf_bounds=final_box, xf_weight=soft, P_f=terminal_weight(sys, P_f))
 
     def with_boundary(self, x0v: np.ndarray, xfv: np.ndarray) -> OCPProblem:
         """This problem with boundary conditions (arrays from :func:`check_boundary`),
         after checking them against the state bounds and the obstacles."""
-        for which, v in (("x0", x0v), ("xf", xfv)):
+        soft = self.P_f is not None or bool(self.xf_weight)
+        target = xfv.copy()
+        if soft:        # a soft goal is a target, not a point the path must reach
+            names = self.system.state_names
+            target[[self.P_f is not None or n in self.xf_weight for n in names]] = np.nan
+        for which, v in (("x0", x0v), ("xf", target)):
             self._check_endpoint(which, v)
         names = self.system.state_names
         fixed = lambda v: {n: float(a) for n, a in zip(names, v) if not np.isnan(a)}
@@ -233,6 +300,16 @@ class OCPProblem:
             if k is not None and not np.isnan(v[k]) and not lo <= v[k] <= hi:
                 raise InputError(f"{which}[{name!r}] = {v[k]} lies outside its bounds "
                                  f"({lo}, {hi}). Fix: change {which} or the bounds.")
+        point = {n: float(a) for n, a in zip(names, v) if not np.isnan(a)}
+        for c in self.constraints:
+            if c.where == "terminal" and which == "x0":
+                continue
+            bad = endpoint_violation(self.system, c, point, self.params)
+            if bad is not None:
+                where = "start x0" if which == "x0" else "goal xf"
+                raise InputError(f"The {where} violates the {c.where} constraint "
+                                 f"{c.name!r} ({c.text}) by {bad:.3g}. Fix: change {which} "
+                                 "or the constraint.")
         if not self.obstacles:
             return
         px, py = v[names.index("x")], v[names.index("y")]
@@ -261,6 +338,12 @@ class OCPProblem:
             "tf": self.tf, "free_tf": self.tf is None, "time_weight": self.time_weight,
             "R": self.R.tolist(), "obstacles": [list(o) for o in self.obstacles],
             "obstacle_margin": self.obstacle_margin, "params": dict(self.params),
+            "cost": None if self.cost is None else str(self.cost),
+            "terminal_cost": None if self.terminal_cost is None else str(self.terminal_cost),
+            "constraints": [c.to_json() for c in self.constraints],
+            "xf_bounds": {k: [float(a), float(b)] for k, (a, b) in self.xf_bounds.items()},
+            "xf_weight": dict(self.xf_weight),
+            "P_f": None if self.P_f is None else self.P_f.tolist(),
             "x0": None if self.x0 is None else dict(self.x0),
             "xf": None if self.xf is None else dict(self.xf),
         }

@@ -5,7 +5,8 @@ built-in models (the unicycle 3.7 and its extension 3.6), the safe expression an
 parser and TOML model files (nothing is ever evaluated as Python; parsing is bounded:
 nesting, exponents, exact sizes, time, TOML depth -- ``MAX_NESTING``, ``MAX_POWER``,
 ``MAX_BITS``, ``MAX_ARGUMENTS``, ``PARSE_SECONDS``; the numbers a file gives for running its
-model: ``[parameters]`` values and the ``[plan]`` section, :class:`PlanSpec`), the rules for
+model: ``[parameters]`` values and the ``[plan]`` section, :class:`PlanSpec`, with its
+costs and named constraints as expressions, :class:`Constraint`), the rules for
 names that become files and symbols (ASCII, at most ``MAX_NAME_LENGTH`` characters;
 :func:`law_name_problem`), changes of coordinates (polar 3.8 -> 3.9, goal frame), the
 structure a model shows by its equations (planar unicycle form, pure integrators), and the
@@ -26,6 +27,18 @@ from ._expression import FUNCTIONS, MAX_EXPRESSION_LENGTH, parse_expression, par
 from ._identifiers import MAX_NAME_LENGTH, law_name_problem
 from ._modelfile import ModelFile, load_model, loads_model
 from ._modelsections import MAX_PLAN_INTERVALS, PlanSpec
+from ._objectives import (
+    FINAL_TIME,
+    TIME,
+    Constraint,
+    build_cost,
+    check_reference,
+    check_weight,
+    endpoint_violation,
+    named_constraints,
+    quadratic_cost,
+    terminal_weight,
+)
 from ._models import BUILTIN_MODELS, builtin, extended_unicycle, unicycle
 from ._structure import PlanarStructure, integrator_inputs, integrator_states, planar_structure
 from ._system import Law, System, check_parameter_sign, key_name, plain_number
@@ -58,6 +71,16 @@ __all__ = [
     "Law",
     "ModelFile",
     "PlanSpec",
+    "FINAL_TIME",
+    "TIME",
+    "Constraint",
+    "build_cost",
+    "check_reference",
+    "check_weight",
+    "endpoint_violation",
+    "named_constraints",
+    "quadratic_cost",
+    "terminal_weight",
     "PlanarStructure",
     "System",
     "check_parameter_sign",

@@ -11,7 +11,15 @@ simulation and C need, so that the command line runs without repeating them:
 - ``[plan]`` -- the reference a tracker follows: ``x0`` and ``xf`` (every state in order
   as a list, or a subset by name as a table), ``bounds`` (``name = [lo, hi]`` for states
   and inputs; ``-inf``/``inf`` for an open side), ``tf`` (fixed final time, s; absent:
-  free) and ``N`` (intervals, default 50). It becomes a :class:`PlanSpec`.
+  free) and ``N`` (intervals, default 50); and the cost and constraints as users write
+  them: ``cost`` and ``terminal_cost`` (expressions in the model's names, ``t`` and
+  ``tf``), the quadratic shorthand ``Q``, ``R``, ``x_ref``, ``u_ref``, ``P_f`` (weights as
+  a list of diagonal entries or a list of rows; references as a list or a table by
+  name), ``time_weight``, ``xf_bounds`` (``state = [lo, hi]``), ``xf_weight``
+  (``state = weight``: a soft final state), and the tables ``[plan.constraints]`` and
+  ``[plan.terminal_constraints]`` (``name = "relation"``). It becomes a
+  :class:`PlanSpec`; every expression is parsed and every weight checked when the file is
+  read.
 
 Every refusal names the file, the key and the value that arrived, and the fix.
 """
@@ -28,15 +36,20 @@ from types import MappingProxyType
 
 import sympy as sp
 
-from ..errors import ModelError
+from ..errors import InputError, ModelError
 from ._expression_tokens import _show
+from ._objectives import build_cost, check_reference, check_weight, named_constraints
 from ._system import System, check_parameter_sign
 
-__all__ = ["MAX_PLAN_INTERVALS", "PLAN_KEYS", "PlanSpec", "check_parameter_values",
+__all__ = ["MAX_PLAN_INTERVALS", "OBJECTIVE_KEYS", "PLAN_KEYS", "PlanSpec", "check_parameter_values",
            "read_plan", "split_parameters"]
 
 #: Keys of a model file's ``[plan]`` section.
-PLAN_KEYS = ("x0", "xf", "bounds", "tf", "N")
+PLAN_KEYS = ("x0", "xf", "bounds", "tf", "N", "time_weight", "cost", "terminal_cost", "Q",
+             "R", "x_ref", "u_ref", "P_f", "xf_bounds", "xf_weight", "constraints",
+             "terminal_constraints")
+#: The keys of ``[plan]`` that pose the cost and the constraints (:meth:`PlanSpec.objectives`).
+OBJECTIVE_KEYS = PLAN_KEYS[5:]
 #: Most intervals a model file's ``[plan]`` may ask for (the transcription has about
 #: N * (states + inputs) variables; 10 000 intervals already take IPOPT seconds).
 MAX_PLAN_INTERVALS = 10_000
@@ -240,7 +253,87 @@ def read_plan(system: System, value: object, source: str) -> PlanSpec | None:
     return PlanSpec(_boundary(system, value["x0"], f"{where}.x0"),
                     _boundary(system, value["xf"], f"{where}.xf"),
                     _bounds(system, value.get("bounds", {}), f"{where}.bounds"), tf,
-                    _intervals(value.get("N", _DEFAULT_N), f"{where}.N"))
+                    _intervals(value.get("N", _DEFAULT_N), f"{where}.N"),
+                    _objectives(system, value, where))
+
+
+def _objectives(system: System, value: Mapping, where: str) -> dict:
+    """The cost and constraint keys of ``[plan]``, each checked as the planner will use
+    it (expressions parsed in the model's names, weights symmetric positive semidefinite,
+    names of states and inputs known)."""
+    out: dict = {}
+    for key in ("cost", "terminal_cost"):
+        if key in value:
+            if not isinstance(value[key], str):
+                raise ModelError(f"{where}.{key} must be an expression in quotes such as "
+                                 f"\"x**2 + u**2\"; got {_show(value[key])}. Fix: write it "
+                                 "as a string.")
+            out[key] = value[key]
+    try:
+        build_cost(system, out.get("cost"), out.get("terminal_cost"))
+    except ModelError as exc:
+        raise ModelError(f"{where}: {exc}") from None
+    if "time_weight" in value:
+        out["time_weight"] = _plan_number(value["time_weight"], f"{where}.time_weight")
+    sizes = {"Q": system.nstates, "R": system.ninputs, "P_f": system.nstates}
+    for key, n in sizes.items():
+        if key in value:
+            out[key] = _matrix(value[key], n, f"{where}.{key}")
+    for key, names in (("x_ref", system.state_names), ("u_ref", system.input_names)):
+        if key in value:
+            ref = value[key]
+            ref = {k: _plan_number(v, f"{where}.{key}.{k}") for k, v in ref.items()} \
+                if isinstance(ref, dict) else [_plan_number(v, f"{where}.{key}") for v in
+                                               (ref if isinstance(ref, list) else [ref])]
+            try:
+                check_reference(ref, names, f"{where}.{key}")
+            except (ModelError, InputError) as exc:
+                raise ModelError(str(exc)) from None
+            out[key] = ref
+    if "xf_bounds" in value:
+        box = _bounds(system, value["xf_bounds"], f"{where}.xf_bounds")
+        bad = [k for k in box if k not in system.state_names]
+        if bad:
+            raise ModelError(f"{where}.xf_bounds bounds final states only; {bad} are inputs. "
+                             "Fix: bound them in [plan].bounds.")
+        out["xf_bounds"] = box
+    if "xf_weight" in value:
+        table = value["xf_weight"]
+        if not isinstance(table, dict) or set(table) - set(system.state_names):
+            raise ModelError(f"{where}.xf_weight must be a table state = weight over the "
+                             f"states {list(system.state_names)}; got {_show(table)}. Fix: "
+                             "e.g. xf_weight = {x = 10}.")
+        out["xf_weight"] = {k: _plan_number(v, f"{where}.xf_weight.{k}")
+                            for k, v in table.items()}
+        if any(v <= 0 for v in out["xf_weight"].values()):
+            raise ModelError(f"{where}.xf_weight: every weight must be > 0; got "
+                             f"{_show(table)}.")
+    for key, kind in (("constraints", "path"), ("terminal_constraints", "terminal")):
+        if key in value:
+            table = value[key]
+            if not isinstance(table, dict) or not all(isinstance(v, str)
+                                                      for v in table.values()):
+                raise ModelError(f"{where}.{key} must be a table [plan.{key}] of name = "
+                                 f"\"relation\" such as corridor = \"y <= 1\"; got "
+                                 f"{_show(table)}. Fix: write it so.")
+            named_constraints(system, table, kind)
+            out[key] = dict(table)
+    return out
+
+
+def _matrix(value: object, n: int, where: str) -> list:
+    """A weight from TOML: n diagonal entries, or n rows of n numbers; checked."""
+    if isinstance(value, list) and value and all(isinstance(r, list) for r in value):
+        rows = [[_plan_number(v, where) for v in r] for r in value]
+    elif isinstance(value, list):
+        rows = [_plan_number(v, where) for v in value]
+    else:
+        rows = [_plan_number(value, where)] * n
+    try:
+        check_weight(rows, n, where)
+    except InputError as exc:
+        raise ModelError(str(exc)) from None
+    return rows
 
 
 @dataclass(frozen=True)
@@ -270,6 +363,8 @@ class PlanSpec:
     bounds: Mapping[str, tuple[float, float]] = field(default_factory=dict)
     tf: float | None = None
     N: int = _DEFAULT_N
+    #: the cost and constraint keys as read (see :meth:`objectives`)
+    objective: Mapping[str, object] = field(default_factory=dict)
 
     def __post_init__(self):
         for key in ("x0", "xf", "bounds"):
@@ -299,6 +394,17 @@ class PlanSpec:
         object.__setattr__(self, "bounds", MappingProxyType(bounds))
         if self.tf is not None:
             object.__setattr__(self, "tf", float(self.tf))
+        unknown = sorted(set(self.objective) - set(OBJECTIVE_KEYS))
+        if unknown:
+            raise ModelError(f"PlanSpec.objective: unknown key(s) {unknown}; allowed: "
+                             f"{list(OBJECTIVE_KEYS)}.")
+        object.__setattr__(self, "objective", MappingProxyType(dict(self.objective)))
+
+    def objectives(self) -> dict:
+        """The keyword arguments of :func:`flatctl.plan` for the cost and constraints
+        (``cost``, ``Q``, ``constraints``, ...): those the file gives."""
+        return {k: (dict(v) if isinstance(v, Mapping) else v)
+                for k, v in self.objective.items()}
 
     def check_names(self, system: System, where: str) -> None:
         """Raise a ModelError when a name is not a state (x0, xf) or a state or input
@@ -320,4 +426,7 @@ class PlanSpec:
         side = lambda v: None if math.isinf(v) else v
         return {"x0": dict(self.x0), "xf": dict(self.xf),
                 "bounds": {k: [side(lo), side(hi)] for k, (lo, hi) in self.bounds.items()},
-                "tf": self.tf, "N": self.N}
+                "tf": self.tf, "N": self.N,
+                **{k: ({n: ([side(b[0]), side(b[1])] if isinstance(b, tuple) else b)
+                           for n, b in v.items()} if isinstance(v, Mapping) else v)
+                   for k, v in self.objective.items()}}
