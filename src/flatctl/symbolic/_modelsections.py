@@ -41,8 +41,8 @@ from ._expression_tokens import _show
 from ._objectives import build_cost, check_reference, check_weight, named_constraints
 from ._system import System, check_parameter_sign
 
-__all__ = ["MAX_PLAN_INTERVALS", "OBJECTIVE_KEYS", "PLAN_KEYS", "PlanSpec", "check_parameter_values",
-           "read_plan", "split_parameters"]
+__all__ = ["MAX_PLAN_INTERVALS", "OBJECTIVE_KEYS", "PLAN_KEYS", "PlanSpec",
+           "check_parameter_values", "read_plan", "split_parameters"]
 
 #: Keys of a model file's ``[plan]`` section.
 PLAN_KEYS = ("x0", "xf", "bounds", "tf", "N", "time_weight", "cost", "terminal_cost", "Q",
