@@ -1,7 +1,7 @@
 """The dynamics as CasADi functions, and the integrators planning and simulation share.
 
 - :func:`dynamics_function`: ``f(x, u, p) -> xdot`` through the one bridge;
-- :func:`rk4_function`: one classic RK4 step with the input held (zero-order hold), the
+- :func:`rk4_function`: classic RK4 steps with the input held (zero-order hold), the
   step of multiple shooting (:mod:`flatctl.planning`) and of every rollout
   (:mod:`flatctl.sim`);
 - :func:`hermite_function`: the Hermite-Simpson cubic of direct collocation.
@@ -28,8 +28,9 @@ def dynamics_function(sys: System) -> ca.Function:
 
 
 @lru_cache(maxsize=32)
-def rk4_function(sys: System) -> ca.Function:
-    """One RK4 step ``(x, u, p, h) -> x(h)`` with the input held at ``u``.
+def rk4_function(sys: System, substeps: int = 1) -> ca.Function:
+    """``(x, u, p, h) -> x(h)``: ``substeps`` classic RK4 steps of length h / substeps
+    with the input held at ``u`` (one step by default).
 
     Examples
     --------
@@ -38,14 +39,19 @@ def rk4_function(sys: System) -> ca.Function:
     >>> [round(float(v), 6) for v in step([0, 0, 0], [1, 0], [], 2.0).full().ravel()]
     [2.0, 0.0, 0.0]
     """
+    if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
+        raise ValueError(f"substeps must be an integer >= 1; got {substeps!r}.")
     f = dynamics_function(sys)
     x, u = ca.SX.sym("x", sys.nstates), ca.SX.sym("u", sys.ninputs)
     p, h = ca.SX.sym("p", len(sys.parameters)), ca.SX.sym("h")
-    k1 = f(x, u, p)
-    k2 = f(x + h / 2 * k1, u, p)
-    k3 = f(x + h / 2 * k2, u, p)
-    k4 = f(x + h * k3, u, p)
-    return ca.Function("rk4", [x, u, p, h], [x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)],
+    d, z = h / substeps, x
+    for _ in range(substeps):
+        k1 = f(z, u, p)
+        k2 = f(z + d / 2 * k1, u, p)
+        k3 = f(z + d / 2 * k2, u, p)
+        k4 = f(z + d * k3, u, p)
+        z = z + d / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return ca.Function("rk4" if substeps == 1 else f"rk4x{substeps}", [x, u, p, h], [z],
                        ["x", "u", "p", "h"], ["x_next"])
 
 

@@ -26,19 +26,25 @@ from __future__ import annotations
 
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import casadi as ca
 import numpy as np
 
-from ..errors import ModelError, SolveError
+from ..errors import InputError, ModelError, SolveError
 from ..symbolic import System, integrator_inputs, integrator_states, planar_structure
 from ._problem import OCPProblem, check_boundary
-from ._trajectory import Trajectory
 from ._guesses import fill_ends, guess_directions, straight_line_guess
 from ._terms import Rows, constraint_rows, nlp_cost, obstacle_constraints, soft_states
-from ._transcription import INTERPOLATION, Layout, interval_maps
+from ._trajectory import MAX_SUBSTEPS, Trajectory
+from ._transcription import (
+    INTERPOLATION,
+    Layout,
+    integration_error,
+    interval_maps,
+    substeps_for,
+)
 
 __all__ = ["ACCEPTED_STATUS", "FEASIBILITY_TOL", "Planner", "plan"]
 
@@ -48,7 +54,11 @@ __all__ = ["ACCEPTED_STATUS", "FEASIBILITY_TOL", "Planner", "plan"]
 FEASIBILITY_TOL = 1e-6
 #: IPOPT statuses that count as converged (the solution is then re-checked anyway).
 ACCEPTED_STATUS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
-_IPOPT = {"print_level": 0, "sb": "yes", "honor_original_bounds": "yes"}
+#: constr_viol_tol 1e-9 (IPOPT's default 1e-4): every defect is met to 1e-9, so N
+#: intervals add up to at most about N * 1e-9 of re-integration error, within
+#: integration_tol (it costs about one iteration more)
+_IPOPT = {"print_level": 0, "sb": "yes", "honor_original_bounds": "yes",
+          "constr_viol_tol": 1e-9}
 _WARM = {"warm_start_init_point": "yes", "warm_start_bound_push": 1e-9,
          "warm_start_bound_frac": 1e-9, "warm_start_slack_bound_frac": 1e-9,
          "warm_start_slack_bound_push": 1e-9, "warm_start_mult_bound_push": 1e-9,
@@ -130,6 +140,16 @@ class Planner:
     xf_weight : mapping, optional
         ``{state: weight}``: these final states are soft, weight * (x_i(tf) - xf_i)**2
         joins the cost.
+    substeps : int, optional
+        RK4 steps per interval of multiple shooting (more accuracy at the same number of
+        variables). None (default): 1, raised after a solve whose integration error
+        estimate (the local errors by step doubling, added up) exceeds
+        ``integration_tol`` -- to the power of two the fourth order predicts, then the
+        NLP is rebuilt and re-solved from that solution (``stats["substeps"]``,
+        ``stats["integration_error"]``).
+    integration_tol : float or None
+        The largest integration error estimate accepted without refining (default
+        1e-6, in the states' units); None: never refine.
     tf_guess : float, optional
         Free tf: the final time of the initial guesses. Default: from the model's own
         scales -- the straight-line distance over 80 % of the speed limit for a planar
@@ -154,7 +174,8 @@ class Planner:
                  terminal_cost=None, Q=None, x_ref=None, u_ref=None, P_f=None,
                  constraints: Mapping | None = None,
                  terminal_constraints: Mapping | None = None,
-                 xf_bounds: Mapping | None = None, xf_weight: Mapping | None = None):
+                 xf_bounds: Mapping | None = None, xf_weight: Mapping | None = None,
+                 substeps: int | None = None, integration_tol: float | None = 1e-6):
         self.problem = OCPProblem.create(
             sys, bounds=bounds, N=N, tf=tf, time_weight=time_weight, R=R, obstacles=obstacles,
             method=method, params=params, obstacle_margin=obstacle_margin, cost=cost,
@@ -167,6 +188,21 @@ class Planner:
             raise ModelError(f"tf_guess must be a finite number of seconds > 0; got "
                              f"{tf_guess!r}. Fix: e.g. tf_guess=5.0 (CLI: --tf-guess 5).")
         self._tf_given = None if tf_guess is None else float(tf_guess)
+        self._auto = substeps is None and method == "multiple-shooting"
+        if substeps is not None:
+            if isinstance(substeps, bool) or not isinstance(substeps, int) or not (
+                    1 <= substeps <= MAX_SUBSTEPS) or method != "multiple-shooting":
+                raise ModelError(f"substeps (RK4 steps per interval of multiple shooting) "
+                                 f"must be an integer from 1 to {MAX_SUBSTEPS}; got "
+                                 f"{substeps!r} with method {method!r}. Fix: e.g. "
+                                 "substeps=4, or None to choose them from integration_tol.")
+            self.problem = replace(self.problem, substeps=substeps)
+        if integration_tol is not None and (isinstance(integration_tol, bool) or not
+                                            isinstance(integration_tol, (int, float)) or
+                                            not 0 < integration_tol < np.inf):
+            raise ModelError(f"integration_tol must be a number > 0 or None; got "
+                             f"{integration_tol!r}. Fix: e.g. 1e-6.")
+        self._tol = integration_tol
         self._warm_solver: ca.Function | None = None
         self._last: _Attempt | None = None
         start = time.perf_counter()
@@ -186,7 +222,7 @@ class Planner:
         X, U, T = lay.unpack(w)
         tf = T if pb.tf is None else pb.tf
         h = tf / N
-        defects, mids = interval_maps(sys, pb.method, X, U, pp, h)
+        defects, mids = interval_maps(sys, pb.method, X, U, pp, h, pb.substeps)
         g = [ca.vec(defects), X[:, 0] - x0p, X[:, N] - xfp]
         self._rows = [Rows("dynamics", 0, n * N, "eq"), Rows("x(0)", n * N, n * N + n, "eq"),
                       Rows("x(tf)", n * N + n, n * N + 2 * n, "eq")]
@@ -205,6 +241,7 @@ class Planner:
         self._solver = self._nlpsol({})
         self._lbx, self._ubx = self._variable_bounds()
         self._soft = soft_states(pb)
+        self._bx = (self._lbx, self._ubx)
 
     def _nlpsol(self, extra: dict) -> ca.Function:
         opts: dict[str, Any] = {"expand": True, "print_time": False,
@@ -237,7 +274,8 @@ class Planner:
         return self._warm_solver
 
     # ------------------------------------------------------------ solving
-    def solve(self, x0, xf, *, guess=None, warm: bool = True) -> Trajectory:
+    def solve(self, x0, xf, *, guess=None, warm: bool = True, u0=None,
+              uf=None) -> Trajectory:
         """Solve for new boundary conditions; the NLP is not rebuilt.
 
         Parameters
@@ -251,6 +289,9 @@ class Planner:
             Start from the last solution with IPOPT's warm-start options; on failure
             the cold guesses are tried. Warm re-solves stay on the last solution's branch
             (e.g. driving direction); pass ``warm=False`` for a full search.
+        u0, uf : sequence or mapping, optional
+            Inputs at the ends (python-control's point-to-point ``u0``, ``uf``): the held
+            input of the first (last) interval, all inputs or some by name.
 
         Returns
         -------
@@ -269,6 +310,9 @@ class Planner:
         problem = self.problem.with_boundary(x0v, xfv)
         p = self._parameters(x0v, xfv)
         lbg, ubg = self._constraint_bounds(x0v, xfv)
+        self._bx = self._input_ends(u0, uf)
+        problem = problem.with_inputs(*(self._end_values(v, w) for v, w in
+                                        ((u0, "u0"), (uf, "uf"))))
         start, attempts = time.perf_counter(), []
         if warm and guess is None and self._last is not None:
             attempts.append(self._run("warm", self.warm_solver, self._last.w, p, lbg, ubg,
@@ -289,7 +333,46 @@ class Planner:
             raise self._failure(attempts, seconds, p, lbg, ubg)
         best = min(ok, key=lambda a: a.cost)
         self._last = best
-        return self._trajectory(best, attempts, seconds, problem)
+        traj = self._trajectory(best, attempts, seconds, problem)
+        error = integration_error(sys, self.problem.method, traj.states, traj.inputs[:, :-1],
+                                  traj.params, traj.tf / traj.N, self.problem.substeps)
+        if self._auto and self._tol is not None and error > self._tol and \
+                self.problem.substeps < MAX_SUBSTEPS:
+            M = substeps_for(error, self._tol, self.problem.substeps, MAX_SUBSTEPS)
+            self.problem = replace(self.problem, substeps=M)
+            start = time.perf_counter()
+            self._warm_solver, self._last = None, None
+            self._build()
+            self.build_seconds += time.perf_counter() - start
+            refined = self.solve(x0, xf, guess=traj, warm=False, u0=u0, uf=uf)
+            refined_stats = {**refined.stats, "coarse_integration_error": error,
+                             "solve_seconds": refined.stats["solve_seconds"] + seconds}
+            return replace(refined, stats=refined_stats)
+        return replace(traj, stats={**traj.stats, "integration_error": error,
+                                    "substeps": self.problem.substeps})
+
+    def _end_values(self, value, what: str) -> dict[str, float] | None:
+        if value is None:
+            return None
+        names = self.problem.system.input_names
+        v = check_boundary(self.problem.system, value, what, names=names)
+        return {n: float(a) for n, a in zip(names, v) if not np.isnan(a)}
+
+    def _input_ends(self, u0, uf) -> tuple[np.ndarray, np.ndarray]:
+        """lbx, ubx with the first and last held inputs pinned to u0, uf (checked
+        against the input bounds)."""
+        lbx, ubx = self._lbx.copy(), self._ubx.copy()
+        lay, sys = self.layout, self.problem.system
+        n, m, N = sys.nstates, sys.ninputs, lay.N
+        for value, what, k in ((u0, "u0", 0), (uf, "uf", N - 1)):
+            for name, a in (self._end_values(value, what) or {}).items():
+                i = n * (N + 1) + m * k + sys.input_names.index(name)
+                if not lbx[i] <= a <= ubx[i]:
+                    raise InputError(f"{what}[{name!r}] = {a} lies outside its bounds "
+                                     f"({lbx[i]}, {ubx[i]}). Fix: change {what} or the "
+                                     "bounds.")
+                lbx[i] = ubx[i] = a
+        return lbx, ubx
 
     def _constraint_bounds(self, x0v, xfv) -> tuple[np.ndarray, np.ndarray]:
         """lbg, ubg: dynamics and the given boundary values exact (free and soft final
@@ -380,7 +463,8 @@ class Planner:
         return max(times)
 
     def _run(self, label, solver, w0, p, lbg, ubg, warm: _Attempt | None = None) -> _Attempt:
-        args = {"x0": w0, "p": p, "lbx": self._lbx, "ubx": self._ubx, "lbg": lbg, "ubg": ubg}
+        args = {"x0": w0, "p": p, "lbx": self._bx[0], "ubx": self._bx[1], "lbg": lbg,
+                "ubg": ubg}
         if warm is not None:
             args.update(lam_x0=warm.lam_x, lam_g0=warm.lam_g)
         start = time.perf_counter()
@@ -401,7 +485,7 @@ class Planner:
             return np.inf
         g, _ = self._check(w, p)
         g = np.array(g, dtype=float).ravel()
-        parts = [lbg - g, g - ubg, self._lbx - w, w - self._ubx]
+        parts = [lbg - g, g - ubg, self._bx[0] - w, w - self._bx[1]]
         worst = max(float(np.max(np.maximum(a, 0.0), initial=0.0)) for a in parts)
         return worst if np.all(np.isfinite(g)) else np.inf
 
@@ -473,7 +557,7 @@ class Planner:
         return Trajectory(pb.system, np.linspace(0.0, tf, pb.N + 1), X,
                           np.hstack([U, U[:, -1:]]), cost=best.cost, stats=stats,
                           problem=problem, params=np.array(list(pb.params.values())),
-                          interpolation=INTERPOLATION[pb.method])
+                          substeps=pb.substeps, interpolation=INTERPOLATION[pb.method])
 
 
 def _attempt_stats(a: _Attempt) -> dict:
@@ -486,13 +570,13 @@ def plan(sys: System, x0, xf, *, bounds: Mapping | None = None, N: int = 50,
          tf: float | None = None, time_weight: float = 1.0, R=None,
          obstacles: Sequence = (), method: str = "multiple-shooting", guess=None,
          params: Mapping | None = None, obstacle_margin: float = 0.01,
-         tf_guess: float | None = None, **objectives) -> Trajectory:
+         tf_guess: float | None = None, u0=None, uf=None, **objectives) -> Trajectory:
     """Plan an open-loop reference from x0 to xf: build a :class:`Planner` and solve.
 
     See :class:`Planner` for the parameters (``objectives``: ``cost``,
     ``terminal_cost``, ``Q``, ``x_ref``, ``u_ref``, ``P_f``, ``constraints``,
     ``terminal_constraints``, ``xf_bounds``, ``xf_weight``) and :meth:`Planner.solve` for
-    ``guess``.
+    ``guess``, ``u0`` and ``uf``.
 
     Examples
     --------
@@ -505,5 +589,5 @@ def plan(sys: System, x0, xf, *, bounds: Mapping | None = None, N: int = 50,
     planner = Planner(sys, bounds=bounds, N=N, tf=tf, time_weight=time_weight, R=R,
                       obstacles=obstacles, method=method, params=params,
                       obstacle_margin=obstacle_margin, tf_guess=tf_guess, **objectives)
-    return planner.solve(x0, xf, guess=guess)
+    return planner.solve(x0, xf, guess=guess, u0=u0, uf=uf)
 

@@ -149,20 +149,23 @@ def _check_soft(sys: System, weights) -> dict[str, float]:
     return out
 
 
-def check_boundary(sys: System, value, which: str) -> np.ndarray:
-    """x0/xf as a state-length array, NaN where the state is left free."""
-    names = sys.state_names
+def check_boundary(sys: System, value, which: str, *,
+                   names: tuple[str, ...] | None = None) -> np.ndarray:
+    """x0/xf as a state-length array, NaN where the state is left free (``names``: of
+    other quantities, e.g. the inputs for u0/uf)."""
+    kind = "state" if names is None else "input"
+    names = sys.state_names if names is None else names
     out = np.full(len(names), np.nan)
     if isinstance(value, Mapping):
         for name, v in value.items():
             if name not in names:
-                raise ModelError(f"{which} names {name!r}, which is not a state of "
-                                 f"{sys.name!r}; states {list(names)}.")
+                raise ModelError(f"{which} names {name!r}, which is not a {kind} of "
+                                 f"{sys.name!r}; {kind}s {list(names)}.")
             out[names.index(name)] = _finite(v, f"{which}[{name!r}]", "give a finite value")
         return out
     arr = np.array(value, dtype=object).ravel() if not np.isscalar(value) else None
     if arr is None or arr.size != len(names):
-        raise InputError(f"{which} must give all {len(names)} states {list(names)} (or be a "
+        raise InputError(f"{which} must give all {len(names)} {kind}s {list(names)} (or be a "
                          f"mapping name -> value for a subset); got {value!r}.")
     return np.array([_finite(v, f"{which}[{n!r}]", "give a finite value")
                      for n, v in zip(names, arr)])
@@ -226,12 +229,17 @@ class OCPProblem:
     xf_weight: Mapping[str, float] = field(default_factory=dict)
     #: the weight of the miss x(tf) - xf in the terminal cost, or None
     P_f: np.ndarray | None = None
+    #: RK4 steps per interval of multiple shooting
+    substeps: int = 1
+    #: the held inputs of the first and last interval, by name (None: free)
+    u0: Mapping[str, float] | None = None
+    uf: Mapping[str, float] | None = None
 
     def __post_init__(self):
         R = np.array(self.R, dtype=float)
         R.setflags(write=False)
         object.__setattr__(self, "R", R)
-        for name in ("bounds", "params", "x0", "xf", "xf_bounds", "xf_weight"):
+        for name in ("bounds", "params", "x0", "xf", "xf_bounds", "xf_weight", "u0", "uf"):
             value = getattr(self, name)
             if value is not None:
                 object.__setattr__(self, name, types.MappingProxyType(dict(value)))
@@ -293,6 +301,10 @@ class OCPProblem:
         fixed = lambda v: {n: float(a) for n, a in zip(names, v) if not np.isnan(a)}
         return replace(self, x0=fixed(x0v), xf=fixed(xfv))
 
+    def with_inputs(self, u0: Mapping | None, uf: Mapping | None) -> OCPProblem:
+        """This problem with the inputs at the ends (by name, or None)."""
+        return replace(self, u0=u0, uf=uf)
+
     def _check_endpoint(self, which: str, v: np.ndarray) -> None:
         names = self.system.state_names
         for name, (lo, hi) in self.bounds.items():
@@ -334,6 +346,7 @@ class OCPProblem:
         clean = lambda v: None if not np.isfinite(v) else float(v)
         return {
             "system": self.system.name, "N": self.N, "method": self.method,
+            "substeps": self.substeps,
             "bounds": {k: [clean(lo), clean(hi)] for k, (lo, hi) in self.bounds.items()},
             "tf": self.tf, "free_tf": self.tf is None, "time_weight": self.time_weight,
             "R": self.R.tolist(), "obstacles": [list(o) for o in self.obstacles],
@@ -346,4 +359,6 @@ class OCPProblem:
             "P_f": None if self.P_f is None else self.P_f.tolist(),
             "x0": None if self.x0 is None else dict(self.x0),
             "xf": None if self.xf is None else dict(self.xf),
+            "u0": None if self.u0 is None else dict(self.u0),
+            "uf": None if self.uf is None else dict(self.uf),
         }

@@ -36,6 +36,15 @@ from ..symbolic import System, html_table, short
 __all__ = ["Trajectory", "flat_outputs"]
 
 _INTERPOLATIONS = ("rk4", "hermite")
+#: Most RK4 substeps per interval a trajectory (and the planner) uses.
+MAX_SUBSTEPS = 64
+
+
+def _document_substeps(value) -> int:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise InputError(f"The trajectory document's substeps must be an integer; got "
+                         f"{value!r}. Fix: give the output of flatctl plan --json.")
+    return value
 
 
 def _frozen_array(value, name: str, ndim: int) -> np.ndarray:
@@ -135,6 +144,9 @@ class Trajectory:
         Values of the system parameters, in ``system.parameters`` order.
     interpolation : {"rk4", "hermite"}
         The interpolant consistent with the transcription.
+    substeps : int
+        RK4 steps per interval of the ``"rk4"`` interpolant (the planner's multiple
+        shooting substeps; 1 by default).
 
     Examples
     --------
@@ -154,6 +166,7 @@ class Trajectory:
     problem: object | None = None
     params: np.ndarray = field(default_factory=lambda: np.zeros(0))
     interpolation: str = "rk4"
+    substeps: int = 1
 
     def __post_init__(self):
         if not isinstance(self.system, System):
@@ -180,6 +193,11 @@ class Trajectory:
         if self.interpolation not in _INTERPOLATIONS:
             raise InputError(f"Trajectory.interpolation must be one of {_INTERPOLATIONS}; got "
                              f"{self.interpolation!r}.")
+        if isinstance(self.substeps, bool) or not isinstance(self.substeps, (int, np.integer)) \
+                or not 1 <= self.substeps <= MAX_SUBSTEPS:
+            raise InputError(f"Trajectory.substeps must be an integer from 1 to "
+                             f"{MAX_SUBSTEPS}; got {self.substeps!r}.")
+        put("substeps", int(self.substeps))
         put("cost", float(self.cost))
         put("stats", types.MappingProxyType(dict(self.stats)))
 
@@ -223,7 +241,7 @@ class Trajectory:
         xk, uk = self.states[:, k], self.inputs[:, k]
         p = self.params.reshape(-1, 1)
         if self.interpolation == "rk4":
-            x = rk4_function(self.system)(xk, uk, p, s[None, :])
+            x = rk4_function(self.system, self.substeps)(xk, uk, p, s[None, :])
         else:
             x = hermite_function(self.system)(xk, self.states[:, k + 1], uk, p, h[None, :],
                                               s[None, :])
@@ -348,6 +366,7 @@ class Trajectory:
             "states": {n: row.tolist() for n, row in zip(self.state_names, self.states)},
             "inputs": {n: row.tolist() for n, row in zip(self.input_names, self.inputs)},
             "interpolation": self.interpolation,
+            "substeps": self.substeps,
         }
         if hasattr(self.problem, "to_json"):
             out["problem"] = self.problem.to_json()
@@ -430,7 +449,8 @@ class Trajectory:
         return cls(system, arrays[0], arrays[1], arrays[2],
                    cost=float(cost) if isinstance(cost, (int, float)) else float("nan"),
                    stats=stats, params=arrays[3],
-                   interpolation=str(data.get("interpolation", "rk4")))
+                   interpolation=str(data.get("interpolation", "rk4")),
+                   substeps=_document_substeps(data.get("substeps", 1)))
 
     def to_control(self):
         """The trajectory as ``control.TimeResponseData``: ``time``, the states as outputs

@@ -4,9 +4,10 @@ Section 3.1, step 1: the open-loop design of x_d(t), u_d(t) as an optimal contro
 problem. Time is cut into N intervals of length h = tf / N; the input is held
 constant on each interval (zero-order hold, u_k on [t_k, t_k+1)). Two transcriptions:
 
-- ``"multiple-shooting"``: one classic RK4 step per interval,
-  x_k+1 = x_k + h/6 (k1 + 2 k2 + 2 k3 + k4); inside the interval the state is the RK4
-  step of length s = t - t_k from x_k with u_k (:func:`flatctl.compile.rk4_function`).
+- ``"multiple-shooting"``: classic RK4 steps per interval (one by default,
+  x_k+1 = x_k + h/6 (k1 + 2 k2 + 2 k3 + k4); M ``substeps`` of h / M for accuracy at
+  the same number of variables); inside the interval the state is the same number of
+  RK4 steps over s = t - t_k from x_k with u_k (:func:`flatctl.compile.rk4_function`).
 - ``"collocation"``: compressed Hermite-Simpson direct collocation,
   x_c = (x_k + x_k+1)/2 + h/8 (f_k - f_k+1),  x_k+1 - x_k = h/6 (f_k + 4 f_c + f_k+1),
   with f_k = f(x_k, u_k), f_k+1 = f(x_k+1, u_k); inside the interval the state is the
@@ -36,16 +37,18 @@ METHODS = ("multiple-shooting", "collocation")
 INTERPOLATION = {"multiple-shooting": "rk4", "collocation": "hermite"}
 
 
-def interval_maps(sys: System, method: str, X, U, p, h):
+def interval_maps(sys: System, method: str, X, U, p, h, substeps: int = 1):
     """(defects, midpoints) of all N intervals, each n x N.
 
     ``X`` is n x (N+1), ``U`` is m x N, ``p`` the parameter vector, ``h`` the step.
     A defect is zero when the interval obeys the transcription; the midpoint is the
-    state at t_k + h/2 of the consistent interpolant.
+    state at t_k + h/2 of the consistent interpolant. Multiple shooting takes
+    ``substeps`` RK4 steps per interval (its interpolant the same number of steps of
+    length s / substeps).
     """
     N = U.shape[1]
     if method == "multiple-shooting":
-        rk4 = rk4_function(sys).map(N)
+        rk4 = rk4_function(sys, substeps).map(N)
         return X[:, 1:] - rk4(X[:, :-1], U, p, h), rk4(X[:, :-1], U, p, h / 2)
     f = dynamics_function(sys).map(N)
     fk, fk1 = f(X[:, :-1], U, p), f(X[:, 1:], U, p)
@@ -85,3 +88,28 @@ class Layout:
         return np.concatenate(parts + ([[float(tf)]] if self.free_tf else []))
 
 
+
+
+def integration_error(sys: System, method: str, X, U, p, h: float, substeps: int = 1) -> float:
+    """An estimate of how far the re-integrated trajectory strays from the nodes: the sum
+    over the intervals of the largest difference between x_k+1 and a twice finer
+    integration from x_k (RK4 with 2 * substeps steps for multiple shooting, 8 for
+    collocation) -- the local errors added up, as a re-integration accumulates them
+    (step doubling: the finer step's own error is 16 times smaller)."""
+    N = U.shape[1]
+    finer = 2 * substeps if method == "multiple-shooting" else 8
+    step = rk4_function(sys, finer).map(N)
+    P = np.tile(np.asarray(p, dtype=float).reshape(-1, 1), (1, N))
+    nxt = np.array(step(X[:, :-1], U, P, h), dtype=float)
+    return float(np.sum(np.max(np.abs(nxt - X[:, 1:]), axis=0)))
+
+
+def substeps_for(error: float, tol: float, substeps: int, limit: int) -> int:
+    """The power-of-two RK4 substeps that bring an error estimate at ``substeps`` under
+    ``tol`` (fourth order: the error falls as substeps**-4), with a factor 2 of margin;
+    at most ``limit``."""
+    need = substeps * (2.0 * error / tol) ** 0.25
+    out = substeps
+    while out < need and out < limit:
+        out *= 2
+    return out

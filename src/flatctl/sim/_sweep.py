@@ -194,7 +194,8 @@ def _portable(reference):
     if isinstance(reference, Trajectory):
         return Trajectory(reference.system, reference.time, reference.states,
                           reference.inputs, cost=reference.cost, params=reference.params,
-                          interpolation=reference.interpolation)
+                          interpolation=reference.interpolation,
+                          substeps=reference.substeps)
     return reference
 
 
