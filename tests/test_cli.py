@@ -102,8 +102,12 @@ def test_flatness_extended_unicycle_json(capsys):
 
 
 def test_flatness_not_flat_exit_2(capsys):
-    status, _, err = run(capsys, "flatness", "unicycle")
+    status, _, err = run(capsys, "flatness", "unicycle", "--as-written")
     assert status == 2 and "omega" in err and "extend" in err and "Traceback" not in err
+    status, out, _ = run(capsys, "flatness", "unicycle", "--json")
+    data = json.loads(out)
+    assert status == 0 and data["reformulation"]["extended"] == ["v"]
+    assert data["written_inputs"]["v"] == "sqrt(xd**2 + yd**2)" and data["det"] == "v"
 
 
 def test_flatness_model_file_outputs(capsys):

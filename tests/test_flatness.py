@@ -119,7 +119,7 @@ def test_direction_is_a_real_choice(seed_back):
 # ------------------------------------------------------------------ singular J
 def test_kinematic_unicycle_is_not_flat_and_suggests_extension():
     with pytest.raises(NotFlatError) as info:
-        flatness(unicycle(), ["x", "y"])
+        flatness(unicycle(), ["x", "y"], reformulate=False)
     msg = str(info.value)
     assert "det J = 0 identically" in msg and "'unicycle'" in msg
     assert "the input 'omega' appears with zero gain" in msg
@@ -131,7 +131,25 @@ def test_suggestion_is_generic_not_by_name(eu):
     th = eu["theta"]
     with pytest.raises(NotFlatError, match=r"input 'a' appears with zero gain.*"
                                            r"extend\(sys, 'omega'\).*det J = 1"):
-        flatness(eu, [eu["x"] + sp.cos(th), eu["y"] + sp.sin(th)])
+        flatness(eu, [eu["x"] + sp.cos(th), eu["y"] + sp.sin(th)], reformulate=False)
+
+
+def test_the_suggested_extension_is_applied_by_default(seed, eu):
+    # the kinematic unicycle as written: flatctl extends v itself (the extension it
+    # suggests above) and states the result for the inputs as written
+    res = flatness(unicycle(), ["x", "y"])
+    how = res.reformulation
+    assert how.extended == ("v",) and how.substitutions == ()
+    assert res.system.state_names == ("x", "y", "theta", "v")
+    assert res.J == seed.J and res.det == seed.det and res.singular_set == seed.singular_set
+    named = {s.name: s for s in res.parametrization.flat_order}
+    xd, yd = named["xd"], named["yd"]
+    written = res.written_inputs()
+    assert sp.simplify(written[unicycle()["v"]] - sp.sqrt(xd**2 + yd**2)) == 0
+    assert set(written) == set(unicycle().inputs)
+    th = eu["theta"]
+    other = flatness(eu, [eu["x"] + sp.cos(th), eu["y"] + sp.sin(th)])
+    assert other.reformulation.extended == ("omega",) and other.det == 1
 
 
 def test_output_no_input_reaches():
@@ -149,7 +167,8 @@ def test_more_outputs_than_inputs(flyer):
 def test_non_affine_input_is_named():
     x, u = sp.symbols("x u", real=True)
     sys = System.create("cubic", [x], [u], [u**3])
-    with pytest.raises(NotFlatError, match=r"not affine in the inputs \['u'\]"):
+    with pytest.raises(NotFlatError, match=r"not affine in the inputs \['u'\].*"
+                                           r"Reformulating did not help.*u\*\*3"):
         flatness(sys, ["x"])
 
 

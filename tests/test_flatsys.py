@@ -155,8 +155,9 @@ def test_curvature_car_driven_backwards():
 
 
 def test_what_cannot_be_built_says_why():
+    model = fc.loads_model(STEERING_CAR)
     with pytest.raises(NotFlatError, match="not affine in the inputs"):
-        flat_of(STEERING_CAR)  # tan(delta): use the curvature form
+        fc.flatness(model.system, list(model.outputs), reformulate=False)  # tan(delta)
     msd = fc.load_model(EXAMPLES / "mass_spring_damper.toml").system
     speed = fc.flatness(msd, ["v"])  # r = 1 < 2 states: zero dynamics, no parametrization
     assert speed.parametrization is None

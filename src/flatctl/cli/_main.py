@@ -56,7 +56,7 @@ def cmd_flatness(args) -> int:
     else:
         raise UsageError(f"{args.target!r} names no flat outputs: give --outputs x,y or a "
                          "[flatness] section with outputs = [...].")
-    result = flatness(sys_, outputs)
+    result = flatness(sys_, outputs, reformulate=not args.as_written)
     _emit(result.to_json(), result.report(), args.json)
     return EXIT_OK
 
@@ -89,14 +89,21 @@ def _register_flatness_gains(sub) -> None:
         description="Differential flatness for chosen outputs z (3.3)-(3.5): the relative "
         "orders r, z^(r) = b + J u with the decoupling matrix J, det J and the singular set "
         "where J loses rank, and the flat parametrization of states and inputs by z and its "
-        "derivatives (checked by a round trip). Exit 2 when J is singular for these "
-        "outputs (with the dynamic extension to try).")
+        "derivatives (checked by a round trip). When the model as written is not in that "
+        "form -- an input that enters through one invertible map (tan(delta)), or a J that "
+        "a dynamic extension makes regular -- flatctl reformulates it (a new input w = "
+        "g(u), the extension), says so, and states the inputs as written in z. Exit 2 when "
+        "no reformulation helps (with the reason), or with --as-written when the model as "
+        "written is not in that form.")
     p.add_argument("target", help="'extended-unicycle', 'unicycle' or FILE.toml")
     p.add_argument("--outputs", help="comma-separated state names, e.g. x,y (default: the "
                    "file's [flatness] outputs, or x,y for the built-in models)")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                    help="FILE: fix a parameter to a value, substituted exactly (repeatable; "
                    "default: parameters stay symbolic)")
+    p.add_argument("--as-written", action="store_true",
+                   help="analyse the model as written: no input substitution, no dynamic "
+                   "extension (the error then names the extension to try)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=cmd_flatness)
     p = sub.add_parser(

@@ -19,7 +19,7 @@ the result; its singular set is named too (xd^2 + yd^2 = 0 for the unicycle).
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import sympy as sp
 
@@ -34,6 +34,8 @@ from ._parametrization import (
     zero_set,
 )
 from ..symbolic import System, short
+from ._reformulate import Reformulation, substitute_inputs
+from ._reformulate import reformulate as reformulate_system
 
 __all__ = ["FlatParametrization", "FlatnessResult", "extend", "flatness"]
 
@@ -118,15 +120,23 @@ def _singular_error(sys, hs, J, test) -> NotFlatError:
     msg += (f"the input{'s' if len(zero) > 1 else ''} {', '.join(map(repr, zero))} "
             f"appear{'' if len(zero) > 1 else 's'} with zero gain." if zero else
             f"its columns are linearly dependent (rank {J.rank()} < {J.rows}).")
+    blocked = None
     for u in live:
         try:
             big = extend(sys, u.name)
             test_ext = _rank_test(_structure(big, [big.expr(h) for h in hs])[3])[1]
-        except (NotFlatError, ModelError):
+        except (NotFlatError, ModelError) as exc:
+            if blocked is None and "not affine" in str(exc):
+                blocked = (u.name, exc)
             continue
         if test_ext != 0:
             return NotFlatError(f"{msg} Try flatctl.extend(sys, {u.name!r}) (dynamic "
                                 f"extension): with it, {what} = {test_ext}.")
+    if blocked is not None:
+        name, exc = blocked
+        return NotFlatError(f"{msg} Extending {name!r} (flatctl.extend) is the next step, but "
+                            f"then: {exc} flatness(..., reformulate=True) (the default; CLI: "
+                            "without --as-written) substitutes such an input and extends.")
     if live:
         return NotFlatError(f"{msg} Try flatctl.extend(sys, {live[0].name!r}) (dynamic "
                             "extension) and call flatness again; one extension is not enough.")
@@ -207,6 +217,9 @@ class FlatnessResult:
     parametrization : FlatParametrization or None
     parametrization_note : str
         The patterns that solved it, or why there is none.
+    reformulation : Reformulation or None
+        When the model as written needed input substitutions or dynamic extensions:
+        how ``system`` (the one analysed) came from it, and the maps back.
     """
 
     system: System
@@ -222,6 +235,7 @@ class FlatnessResult:
     singular_note: str
     parametrization: FlatParametrization | None
     parametrization_note: str
+    reformulation: Reformulation | None = None
 
     def __post_init__(self):
         m, sys = len(self.outputs), self.system
@@ -266,8 +280,30 @@ class FlatnessResult:
                 out[name + "d" * k] = v.item() if v.ndim == 0 else v
         return out
 
+    def written_inputs(self) -> dict | None:
+        """The inputs of the model as written in the flat outputs and their derivatives
+        (the parametrization's inputs mapped back through the reformulation); None
+        without a parametrization. Without a reformulation: the parametrization's own.
+        """
+        par = self.parametrization
+        if par is None:
+            return None
+        if self.reformulation is None:
+            return dict(par.inputs)
+        flat = {**par.states, **par.inputs}
+        return {u: sp.simplify(e.xreplace(flat))
+                for u, e in self.reformulation.original_inputs.items()}
+
     def to_json(self) -> dict:
         par = self.parametrization
+        how = self.reformulation
+        written = self.written_inputs() if how is not None else None
+        return {**({} if how is None else {
+            "reformulation": how.to_json(),
+            "written_inputs": None if written is None else {
+                u.name: str(e) for u, e in written.items()}}), **self._json(par)}
+
+    def _json(self, par) -> dict:
         return {
             "system": self.system.name,
             "outputs": [str(h) for h in self.outputs],
@@ -295,6 +331,12 @@ class FlatnessResult:
                  f"  J (columns {cols}) = {self.J.tolist()}",
                  f"  det J = {self.det}",
                  f"  singular set: {self.singular_set}  ({self.singular_note})"]
+        if self.reformulation is not None:
+            how = self.reformulation
+            lines[0] = (f"Flatness of {how.original.name!r} for outputs ({names}), analysed "
+                        f"as {self.system.name!r} (states {', '.join(self.system.state_names)}"
+                        f"; inputs {cols}): z^(r) = b + J u")
+            lines[1:1] = ["  reformulated:", *how.report()]
         par = self.parametrization
         if par is None:
             lines.append(f"  parametrization: none ({self.parametrization_note})")
@@ -302,6 +344,9 @@ class FlatnessResult:
         lines.append(f"  parametrization (direction {par.direction:+d}), singular set "
                      f"{par.singular_set}:")
         lines += [f"    {s} = {e}" for s, e in (*par.states.items(), *par.inputs.items())]
+        if self.reformulation is not None:
+            lines.append("  inputs as written:")
+            lines += [f"    {u} = {e}" for u, e in self.written_inputs().items()]
         return "\n".join(lines)
 
     def to_control(self, *, direction: int | None = None,
@@ -377,7 +422,7 @@ class FlatnessResult:
 
 
 def flatness(sys: System, outputs: Sequence[str | sp.Expr], *,
-             direction: int = 1) -> FlatnessResult:
+             direction: int = 1, reformulate: bool = True) -> FlatnessResult:
     """Orders, drift b, decoupling matrix J, singular set and parametrization.
 
     Parameters
@@ -388,6 +433,14 @@ def flatness(sys: System, outputs: Sequence[str | sp.Expr], *,
     direction : {+1, -1}
         Driving direction of the parametrization (sign of the radius of a polar pair,
         e.g. v = +-sqrt(xd**2 + yd**2) and theta = atan2(+-yd, +-xd)).
+    reformulate : bool
+        When the model as written fails (an input not affine, J singular): replace an
+        input that enters through one invertible map by a new input (tan(delta) / b ->
+        w_delta, delta = atan(b w_delta)) and apply the dynamic extension that makes J
+        regular, as often as needed (:mod:`flatctl.flat._reformulate`); the result then
+        analyses that system and carries ``reformulation`` (the maps back to the inputs
+        as written; the map's singular set joins the result's). False: the model as
+        written, or the error that says why not.
 
     Returns
     -------
@@ -419,6 +472,48 @@ def flatness(sys: System, outputs: Sequence[str | sp.Expr], *,
         raise ModelError(f"direction must be +1 or -1 (driving forward/backward); got "
                          f"{direction!r}.")
     hs, names = _output_exprs(sys, outputs)
+    if not reformulate:
+        return _analyse(sys, hs, names, direction)
+    result, how = reformulate_system(
+        sys, lambda s: _analyse(s, tuple(s.expr(h) for h in hs), names, direction),
+        lambda s, _exc: _extension_for(s, hs))
+    if how is None:
+        return result
+    factors = (*result.singular_factors, *(f for f in how.singular_factors
+                                           if f not in result.singular_factors))
+    return replace(result, singular_set=zero_set(factors), singular_factors=factors,
+                   reformulation=how)
+
+
+def _extension_for(sys: System, hs) -> str | None:
+    """The input whose dynamic extension makes J regular for these outputs (after the
+    substitutions it may then need), or None."""
+    try:
+        J = _structure(sys, [sys.expr(h) for h in hs])[3]
+    except NotFlatError:
+        return None
+    live = sorted((u for k, u in enumerate(sys.inputs) if any(g != 0 for g in J.col(k))),
+                  key=lambda u: -sum(g != 0 for g in J.col(sys.inputs.index(u))))
+    for u in live:
+        big = extend(sys, u.name)
+        for candidate in (big, substitute_inputs(big)[0] if not _affine(big) else None):
+            if candidate is None:
+                continue
+            try:
+                if _rank_test(_structure(candidate, [candidate.expr(h) for h in hs])[3])[1] \
+                        != 0:
+                    return u.name
+            except (NotFlatError, ModelError):
+                continue
+    return None
+
+
+def _affine(sys: System) -> bool:
+    return all(sp.diff(e, u, 2) == 0 for e in sys.f for u in sys.inputs)
+
+
+def _analyse(sys: System, hs, names, direction: int) -> FlatnessResult:
+    """The analysis of the system as it is (no reformulation)."""
     if len(hs) > sys.ninputs:
         raise NotFlatError(f"{len(hs)} outputs ({', '.join(names)}) but {sys.name!r} has only "
                            f"{sys.ninputs} inputs: J would be {len(hs)}x{sys.ninputs} and "

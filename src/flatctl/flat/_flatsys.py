@@ -110,7 +110,46 @@ def flat_system(result: FlatnessResult, *, params: Mapping[str, float] | None = 
         return _vector(rhs, np.asarray(x, dtype=float), np.asarray(u, dtype=float),
                        p_of(params))
 
-    label = name or re.sub(r"\s+", "_", f"{sys.name}-flat")
-    return FlatSystem(forward, reverse, updfcn, inputs=list(sys.input_names),
-                      outputs=list(result.output_names), states=list(sys.state_names),
+    how, model = result.reformulation, sys
+    if how is not None:
+        forward, reverse, updfcn, model = _as_written(how, forward, reverse, p_syms, p_of)
+    label = name or re.sub(r"\s+", "_", f"{model.name}-flat")
+    return FlatSystem(forward, reverse, updfcn, inputs=list(model.input_names),
+                      outputs=list(result.output_names), states=list(model.state_names),
                       params=dict(values), name=label)
+
+
+def _as_written(how, forward, reverse, p_syms, p_of):
+    """forward/reverse/update of the model as written around those of the analysed
+    system: (x, u) as written -> the analysed (x, u) (an extended input's rate held at
+    0, a substituted input through its map) -> flag; flag -> analysed (x, u) -> the
+    states and inputs as written (through the inverses)."""
+    orig, big = how.original, how.system
+    args = [list(orig.states), list(orig.inputs), p_syms]
+    to_big = sp.lambdify(args, [how.states[s] for s in big.states] +
+                         [how.inputs[w] for w in big.inputs], modules=NUMPY_MODULES)
+    back = sp.lambdify([list(big.states), list(big.inputs), p_syms],
+                       [*orig.states, *[how.original_inputs[u] for u in orig.inputs]],
+                       modules=NUMPY_MODULES)
+    rhs = sp.lambdify(args, list(orig.f), modules=NUMPY_MODULES)
+    n = big.nstates
+
+    def fwd(x, u, params=None):
+        x, u = np.asarray(x, dtype=float).ravel(), np.asarray(u, dtype=float).ravel()
+        if x.size != orig.nstates or u.size != orig.ninputs:
+            raise ModelError(f"forward() of {orig.name!r} takes a state of {orig.nstates} "
+                             f"values {list(orig.state_names)} and an input of "
+                             f"{orig.ninputs} {list(orig.input_names)}; got {x.size} and "
+                             f"{u.size}.")
+        both = _vector(to_big, x, u, p_of(params))
+        return forward(both[:n], both[n:], params)
+
+    def rev(zflag, params=None):
+        xb, ub = reverse(zflag, params)
+        both = _vector(back, xb, ub, p_of(params))
+        return both[:orig.nstates], both[orig.nstates:]
+
+    def upd(t, x, u, params=None):
+        return _vector(rhs, np.asarray(x, dtype=float), np.asarray(u, dtype=float),
+                       p_of(params))
+    return fwd, rev, upd, orig

@@ -147,6 +147,19 @@ def tracking_law(flat, *, v_floor: float | None = None,
     ('kp_x', 'kp_y', 'kd_x', 'kd_y')
     """
     sys = flat.system
+    how = getattr(flat, "reformulation", None)
+    if how is not None:
+        changes = [f"{s.input} -> {s.new} = {s.forward}" for s in how.substitutions] + [
+            f"{name} extended" for name in how.extended]
+        raise NotFlatError(
+            f"tracking_law derives u = J^-1 (w - b) for the inputs of the system analysed, "
+            f"but the flatness of {how.original.name!r} was found only after reformulating it "
+            f"({'; '.join(changes)}): the law would command {list(sys.input_names)}, not the "
+            f"model's {list(how.original.input_names)}. Fix: write the model in the "
+            f"reformulated form (states {list(sys.state_names)}, inputs "
+            f"{list(sys.input_names)}) and derive the tracker for it, or call "
+            "flatness(..., reformulate=False) to see why the model as written is not "
+            "flat in this form.")
     if flat.det is None:
         raise NotFlatError(f"tracking_law needs a square J; {sys.name!r} has J of shape "
                            f"{flat.J.shape}. Fix: choose as many outputs as inputs.")
