@@ -220,10 +220,11 @@ def named_constraints(sys: System, constraints, where: str) -> tuple[Constraint,
         label = f"{where} constraint {name!r}"
         expr, kind = _relation(rel, sys, label, inputs=where == "path",
                                time=TIME if where == "path" else FINAL_TIME)
-        if not expr.free_symbols & {*sys.states, *sys.inputs, TIME, FINAL_TIME}:
+        moving = {*sys.states, *sys.inputs} | ({FINAL_TIME} if where == "terminal" else set())
+        if not expr.free_symbols & moving:
             raise ModelError(f"{label} does not involve the trajectory (it is "
                              f"{expr} {'<=' if kind == 'le' else '=='} 0). Fix: relate states "
-                             "or inputs.")
+                             "or inputs (a terminal constraint may bound tf).")
         out.append(Constraint(name, _finite_expr(expr, label), kind, where,
                               rel if isinstance(rel, str) else str(rel)))
     return tuple(out)
