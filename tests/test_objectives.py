@@ -170,7 +170,7 @@ def test_substeps_from_the_integration_error():
     x = np.array([0.0, 0.0, 0.8])
     for k in range(r.N):
         u = r.inputs[:, k]
-        x = solve_ivp(lambda t, s: [u[0] * np.cos(s[2]), u[0] * np.sin(s[2]), u[1]],
+        x = solve_ivp(lambda t, s, u=u: [u[0] * np.cos(s[2]), u[0] * np.sin(s[2]), u[1]],
                       (0, r.time[k + 1] - r.time[k]), x, rtol=1e-12, atol=1e-12).y[:, -1]
     assert np.max(np.abs(x - r.states[:, -1])) <= 1e-6
     fixed = Planner(uni, tf=2.0, N=10, cost="0.01*(v**2 + omega**2) + 50*(y - 1)**2", substeps=1)
