@@ -280,7 +280,7 @@ def test_design_is_frozen_and_serializes_to_the_documented_keys():
         d.gains = ((1.0, 1.0),)
     data = d.to_json()
     assert set(data) == {"poles", "gains", "closed_loop_poles", "max_pole_error", "zeta",
-                         "omega_n", "named_gains"}
+                         "omega_n", "named_gains", "dt"}
     assert data["named_gains"] == [{"kp": 2.0, "kd": 3.0}]   # the names --kp/--kd take
     assert data["poles"] == [[[-1.0, 0.0], [-2.0, 0.0]]]     # always one list per channel
     assert data["gains"] == [[2.0, 3.0]]

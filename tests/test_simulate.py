@@ -328,7 +328,7 @@ def test_kinematic_tracker_on_the_unicycle(kinematic):
 def test_to_json_keys(pose, tracker):
     p = simulate(models.unicycle(), pose, [2.0, 0.0, 0.0], tf=1.0, dt=0.01).to_json()
     assert set(p) == {"final_state", "final_position_error", "final_heading_error", "steps",
-                      "sim_seconds", "converged"}
+                      "sim_seconds", "converged", "fallbacks", "first_fallback_time"}
     assert p["converged"] is False  # 1 s from 2 m away: still on the way
     t = simulate(models.extended_unicycle(), tracker, [0, 0, 0.5, 0.8], tf=1.0, dt=0.01,
                  reference=wave).to_json()

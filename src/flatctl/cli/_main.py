@@ -14,6 +14,8 @@ does not pay for CasADi or python-control.
 
 from __future__ import annotations
 
+import cmath
+
 import argparse
 import os
 import signal
@@ -72,12 +74,16 @@ def cmd_gains(args) -> int:
             raise UsageError("--zeta needs --omega-n.")
         poles = list(poles_from_damping(args.zeta, args.omega_n,
                                         allow_unstable=args.allow_unstable))
+        if args.dt is not None:     # the continuous pair mapped to z = exp(s dt)
+            poles = [cmath.exp(p * args.dt) for p in poles]
     elif args.omega_n is not None:
         raise UsageError("--omega-n goes with --zeta; with --poles it does not apply. Fix: "
                          "drop --omega-n.")
     else:
         poles = pole_sets(args.poles)
-    design = design_gains(poles, allow_unstable=args.allow_unstable)
+    if args.dt is not None and not args.dt > 0:
+        raise UsageError(f"--dt must be > 0 (the sample time, s); got {args.dt}.")
+    design = design_gains(poles, allow_unstable=args.allow_unstable, dt=args.dt)
     _emit(design.to_json(), design.report(), args.json)
     return EXIT_OK
 
@@ -118,6 +124,10 @@ def _register_flatness_gains(sub) -> None:
     p.add_argument("--zeta", type=float, help="damping ratio of a second-order channel "
                    "(with --omega-n)")
     p.add_argument("--omega-n", type=float, help="natural frequency, rad/s (with --zeta)")
+    p.add_argument("--dt", type=float, default=None, metavar="S",
+                   help="discrete error dynamics of a discrete-time model with this sample "
+                   "time: --poles are z-plane poles (|z| < 1); --zeta/--omega-n map to "
+                   "z = exp(s dt); checked by python-control with dt")
     p.add_argument("--allow-unstable", action="store_true",
                    help="accept poles with Re >= 0 (error dynamics that do not decay)")
     p.add_argument("--json", action="store_true", help="print one JSON object")

@@ -72,7 +72,8 @@ def fixed_system(system, values):
     units = {k: u for k, u in dict(system.units).items() if k in names}
     fixed = System.create(system.name, system.state_names, system.input_names,
                           [e.xreplace(sub) for e in system.f], [p.name for p in kept],
-                          positive, nonnegative, units=units)
+                          positive, nonnegative, units=units, kind=system.kind,
+                          dt=system.dt)
     return fixed, sub
 
 

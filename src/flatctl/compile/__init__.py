@@ -35,7 +35,13 @@ from ._controllers import (
     controller_from_spec,
     register_controller,
 )
-from ._integrators import dynamics_function, hermite_function, rk4_function
+from ._integrators import (
+    check_sample_time,
+    dynamics_function,
+    hermite_function,
+    plant_step,
+    rk4_function,
+)
 from ._lowering import PARALLEL_ROWS, clear_caches, generic_function, reference_function
 from ._protocols import (
     Controller,
@@ -66,6 +72,7 @@ __all__ = [
     "StatefulCompiledLaw",
     "StatefulController",
     "busy_error",
+    "check_sample_time",
     "casadi_function",
     "clear_caches",
     "commanded_memory",
@@ -78,6 +85,7 @@ __all__ = [
     "range_operands",
     "reference_function",
     "register_controller",
+    "plant_step",
     "rk4_function",
     "system_function",
     "to_casadi",

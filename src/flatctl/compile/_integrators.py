@@ -15,10 +15,12 @@ from functools import lru_cache
 
 import casadi as ca
 
+from ..errors import InputError
 from ..symbolic import System
 from . import _bridge as bridge
 
-__all__ = ["dynamics_function", "hermite_function", "rk4_function"]
+__all__ = ["check_sample_time", "dynamics_function", "hermite_function", "plant_step",
+           "rk4_function"]
 
 
 @lru_cache(maxsize=32)
@@ -72,3 +74,29 @@ def hermite_function(sys: System) -> ca.Function:
     x = h00 * xk + h10 * h * f(xk, u, p) + h01 * xk1 + h11 * h * f(xk1, u, p)
     return ca.Function("hermite", [xk, xk1, u, p, h, s], [x],
                        ["xk", "xk1", "u", "p", "h", "s"], ["x"])
+
+
+@lru_cache(maxsize=32)
+def plant_step(sys: System, substeps: int = 1) -> ca.Function:
+    """``(x, u, p, h) -> x_next``: the RK4 step of length h of a continuous model (input
+    held), the update x[k+1] = f(x[k], u[k]) of a discrete one (``h`` is then its sample
+    time, checked by the callers with :func:`check_sample_time`)."""
+    if not sys.is_discrete:
+        return rk4_function(sys, substeps)
+    f = dynamics_function(sys)
+    x, u = ca.SX.sym("x", sys.nstates), ca.SX.sym("u", sys.ninputs)
+    p, h = ca.SX.sym("p", len(sys.parameters)), ca.SX.sym("h")
+    return ca.Function("update", [x, u, p, h], [f(x, u, p)], ["x", "u", "p", "h"],
+                       ["x_next"])
+
+
+def check_sample_time(sys: System, dt, where: str) -> float:
+    """``dt`` for a step of ``sys``: any positive step of a continuous model; the sample
+    time of a discrete one (None gives it), else an InputError naming both."""
+    if not sys.is_discrete:
+        return dt
+    if dt is None or abs(float(dt) - sys.dt) <= 1e-12 * sys.dt:
+        return sys.dt
+    raise InputError(f"{where}: dt = {dt!r} s, but {sys.name!r} is a discrete-time model "
+                     f"with the sample time dt = {sys.dt:g} s; its steps cannot be resized. "
+                     f"Fix: dt={sys.dt:g} (CLI --dt {sys.dt:g}), or leave dt out.")

@@ -49,8 +49,8 @@ def _checked_gains(gains: list, where: str) -> list[float]:
     return [z.real for z in values]
 
 
-def error_dynamics(gains_or_sets: Sequence, *, name: str = "error_dynamics"
-                   ) -> control.StateSpace:
+def error_dynamics(gains_or_sets: Sequence, *, name: str = "error_dynamics",
+                   dt: float | None = None) -> control.StateSpace:
     """The error dynamics (3.5): a block-diagonal chain of integrators closed by the gains.
 
     Channel i of order r: state ``(e_i, ..., e_i^(r-1))`` named ``ei, ei_d1, ...``, companion
@@ -63,6 +63,10 @@ def error_dynamics(gains_or_sets: Sequence, *, name: str = "error_dynamics"
         One channel's gains ``(k_0, ..., k_{r-1})``, or one such sequence per channel.
     name : str, default 'error_dynamics'
         The python-control system name.
+    dt : float, optional
+        A sample time: the discrete error dynamics e[k+r] + k_{r-1} e[k+r-1] + ... +
+        k_0 e[k] = 0 of a discrete-time model (the same companion matrix, a discrete
+        ``control.StateSpace`` with this ``dt``).
 
     Returns
     -------
@@ -93,5 +97,6 @@ def error_dynamics(gains_or_sets: Sequence, *, name: str = "error_dynamics"
         states += [f"e{i}"] + [f"e{i}_d{j}" for j in range(1, r)]
         row += r
     import control
-    return control.ss(A, B, C, np.zeros((m, m)), states=states, name=name,
-                      inputs=[f"dw{i}" for i in range(m)], outputs=[f"e{i}" for i in range(m)])
+    return control.ss(A, B, C, np.zeros((m, m)), *(() if dt is None else (dt,)),
+                      states=states, name=name, inputs=[f"dw{i}" for i in range(m)],
+                      outputs=[f"e{i}" for i in range(m)])

@@ -471,6 +471,7 @@ def flatness(sys: System, outputs: Sequence[str | sp.Expr], *,
     if direction not in (1, -1):
         raise ModelError(f"direction must be +1 or -1 (driving forward/backward); got "
                          f"{direction!r}.")
+    sys.require_continuous("flatness (the derivatives z^(r) = b + J u)")
     hs, names = _output_exprs(sys, outputs)
     if not reformulate:
         return _analyse(sys, hs, names, direction)

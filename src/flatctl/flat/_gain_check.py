@@ -92,11 +92,13 @@ class GainCheck:
                 f"{self.tol:.2g}))")
 
 
-def check_gains(poles: Sequence[complex], gains: Sequence[float]) -> GainCheck:
+def check_gains(poles: Sequence[complex], gains: Sequence[float], *,
+                dt: float | None = None) -> GainCheck:
     """Check one channel's gains against its desired poles with python-control.
 
     The error dynamics (3.5) of ``gains`` are built as a ``control.StateSpace``; their
-    poles (``control.damp``) must give back the characteristic polynomial of ``poles``
+    poles (``control.damp``; with ``dt`` a discrete StateSpace, its z-plane poles) must
+    give back the characteristic polynomial of ``poles``
     to :data:`COEF_RTOL` and the poles themselves to :data:`POLE_RTOL` (looser, with the
     bound printed, for clustered or repeated poles).
 
@@ -112,7 +114,7 @@ def check_gains(poles: Sequence[complex], gains: Sequence[float]) -> GainCheck:
     >>> check_gains([-1, -2], (2.0, 3.0)).coef_err < 1e-15
     True
     """
-    poles = _checked_poles(poles, None, True)
+    poles = _checked_poles(poles, None, True, dt=dt)
     gains = tuple(_checked_gains(list(_channels(gains, "gains")[0]), "gains"))
     if len(gains) != len(poles):
         raise PoleError(f"check_gains: {len(poles)} poles but {len(gains)} gains {gains}; a "
@@ -121,7 +123,7 @@ def check_gains(poles: Sequence[complex], gains: Sequence[float]) -> GainCheck:
     import control
     from scipy.optimize import linear_sum_assignment
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        wn, zeta, computed = control.damp(error_dynamics(gains), doprint=False)
+        wn, zeta, computed = control.damp(error_dynamics(gains, dt=dt), doprint=False)
         desired = _char_poly(poles)
         coef_err = float(np.max(np.abs(np.real(np.poly(computed)) - desired)
                                 / _weights(desired)))

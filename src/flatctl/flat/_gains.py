@@ -28,7 +28,15 @@ from ..errors import PoleError
 from ..symbolic import short
 from ._error_dynamics import _char_poly, error_dynamics
 from ._gain_check import COEF_RTOL, check_gains
-from ._poles import _channels, _checked_damping, _checked_poles, _checked_sets, _finite, _fmt
+from ._poles import (
+    _channels,
+    _checked_damping,
+    _checked_dt,
+    _checked_poles,
+    _checked_sets,
+    _finite,
+    _fmt,
+)
 
 if TYPE_CHECKING:  # python-control and SciPy load on first use (CLI start-up)
     import control
@@ -46,7 +54,8 @@ def _gains_of(poles: Sequence[complex], where: str = "poles") -> tuple[float, ..
 
 
 def gains_from_poles(poles: Sequence[complex], *, order: int | None = None,
-                     allow_unstable: bool = False) -> tuple[float, ...]:
+                     allow_unstable: bool = False, dt: float | None = None
+                     ) -> tuple[float, ...]:
     """Gains ``(k_0, ..., k_{r-1})`` of one channel of (3.5) with the given poles.
 
     Parameters
@@ -56,7 +65,10 @@ def gains_from_poles(poles: Sequence[complex], *, order: int | None = None,
     order : int, optional
         The channel order r; if given, ``len(poles)`` must equal it.
     allow_unstable : bool, default False
-        Accept poles with Re >= 0.
+        Accept poles with Re >= 0 (with ``dt``: |z| >= 1).
+    dt : float, optional
+        Discrete error dynamics of a discrete-time model (sample time, s): the poles are
+        z-plane poles, |z| < 1.
 
     Returns
     -------
@@ -81,7 +93,7 @@ def gains_from_poles(poles: Sequence[complex], *, order: int | None = None,
     >>> gains_from_poles([-1, -2, -3], order=3)
     (6.0, 11.0, 6.0)
     """
-    return _gains_of(_checked_poles(poles, order, allow_unstable))
+    return _gains_of(_checked_poles(poles, order, allow_unstable, dt=_checked_dt(dt)))
 
 
 def gains_from_pole_sets(pole_sets: Sequence[Sequence[complex]], *,
@@ -149,6 +161,8 @@ class GainDesign:
     max_pole_error: float
     max_coefficient_error: float
     pole_tolerance: float
+    #: the sample time of discrete error dynamics (z-plane poles), None: continuous
+    dt: float | None = None
 
     def __post_init__(self):
         if [len(p) for p in self.poles] != [len(g) for g in self.gains] or not (
@@ -233,7 +247,7 @@ class GainDesign:
                 "closed_loop_poles": [[p.real, p.imag] for p in self.closed_loop_poles],
                 "max_pole_error": float(self.max_pole_error),
                 "zeta": [num(z) for z, _ in self.damping],
-                "omega_n": [num(w) for _, w in self.damping]}
+                "omega_n": [num(w) for _, w in self.damping], "dt": self.dt}
 
     def named_gains(self) -> list[dict[str, float]]:
         """Per channel, the gains by the names of :func:`flatctl.laws.tracking_law` without
@@ -288,7 +302,8 @@ class GainDesign:
         return "$$\\begin{aligned}" + " \\\\ ".join(rows) + "\\end{aligned}$$"
 
 
-def design_gains(poles_or_sets: Sequence, *, allow_unstable: bool = False) -> GainDesign:
+def design_gains(poles_or_sets: Sequence, *, allow_unstable: bool = False,
+                 dt: float | None = None) -> GainDesign:
     """Gains from desired poles, checked on python-control's closed-loop poles.
 
     Parameters
@@ -296,7 +311,10 @@ def design_gains(poles_or_sets: Sequence, *, allow_unstable: bool = False) -> Ga
     poles_or_sets : sequence of numbers, or sequence of sequences
         A flat list is one channel; a list of lists is one pole set per channel.
     allow_unstable : bool, default False
-        Accept poles with Re >= 0.
+        Accept poles with Re >= 0 (with ``dt``: |z| >= 1).
+    dt : float, optional
+        Discrete error dynamics of a discrete-time model (sample time, s): the poles are
+        z-plane poles, |z| < 1.
 
     Returns
     -------
@@ -318,16 +336,18 @@ def design_gains(poles_or_sets: Sequence, *, allow_unstable: bool = False) -> Ga
     >>> design_gains([[-1, -2], [-2, -2]]).gains
     ((2.0, 3.0), (4.0, 4.0))
     """
-    sets = _checked_sets(_channels(poles_or_sets, "poles"), None, allow_unstable)
+    dt = _checked_dt(dt)
+    sets = _checked_sets(_channels(poles_or_sets, "poles"), None, allow_unstable, dt)
     gains = tuple(_gains_of(s) for s in sets)
-    checks = [check_gains(s, g) for s, g in zip(sets, gains)]
+    checks = [check_gains(s, g, dt=dt) for s, g in zip(sets, gains)]
     allp = np.concatenate([c.poles for c in checks])
     zeta, wn = np.concatenate([c.zeta for c in checks]), np.concatenate([c.wn for c in checks])
     order = np.lexsort((allp.imag, allp.real))
     return GainDesign(
-        poles=tuple(tuple(s) for s in sets), gains=gains, statespace=error_dynamics(gains),
+        poles=tuple(tuple(s) for s in sets), gains=gains,
+        statespace=error_dynamics(gains, dt=dt),
         closed_loop_poles=tuple(complex(p) for p in allp[order]),
         damping=tuple((float(zeta[k]), float(wn[k])) for k in order),
         max_pole_error=max(c.pole_err for c in checks),
         max_coefficient_error=max(c.coef_err for c in checks),
-        pole_tolerance=max(c.tol for c in checks))
+        pole_tolerance=max(c.tol for c in checks), dt=dt)

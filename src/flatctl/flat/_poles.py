@@ -112,8 +112,18 @@ def _pair_conjugates(poles: list[complex], where: str) -> list[complex]:
     return out
 
 
+def _checked_dt(dt: object) -> float | None:
+    if dt is None:
+        return None
+    if isinstance(dt, bool) or not isinstance(dt, (int, float, np.floating)) or not (
+            0 < float(dt) < math.inf):
+        raise PoleError(f"dt (the sample time of discrete error dynamics) must be a number "
+                        f"> 0 or None; got {dt!r}. Fix: e.g. dt=0.1.")
+    return float(dt)
+
+
 def _checked_poles(poles: object, order: int | None, allow_unstable: bool,
-                   where: str = "poles") -> list[complex]:
+                   where: str = "poles", dt: float | None = None) -> list[complex]:
     if isinstance(poles, _TEXT) or not hasattr(poles, "__iter__"):
         raise PoleError(f"{where}: expected a sequence of numbers, got {type(poles).__name__} "
                         f"{poles!r}. Fix: give a list such as [-1, -2]; for text such as "
@@ -128,6 +138,16 @@ def _checked_poles(poles: object, order: int | None, allow_unstable: bool,
                         f"{items!r}. Fix: give exactly {order} poles.")
     values = _pair_conjugates([_as_number(v, f"{where}[{i}]") for i, v in enumerate(items)],
                               where)
+    if dt is not None:      # discrete error dynamics: decay inside the unit circle
+        outside = [p for p in values if abs(p) >= 1]
+        if outside and not allow_unstable:
+            p = outside[0]
+            raise PoleError(f"{where}: the pole {_fmt(p)} has |z| = {abs(p):g} >= 1, so the "
+                            f"discrete error dynamics (dt = {dt:g} s) would not decay. Fix: "
+                            f"choose |z| < 1 (e.g. z = exp(s dt) of a continuous pole s: "
+                            f"{math.exp(-1.0 * dt):.4g} for s = -1) or pass "
+                            "allow_unstable=True.")
+        return values
     unstable = [p for p in values if p.real >= 0]
     if unstable and not allow_unstable:
         p = unstable[0]
@@ -139,7 +159,7 @@ def _checked_poles(poles: object, order: int | None, allow_unstable: bool,
 
 
 def _checked_sets(pole_sets: object, orders: Sequence[int] | None,
-                  allow_unstable: bool) -> list[list[complex]]:
+                  allow_unstable: bool, dt: float | None = None) -> list[list[complex]]:
     sets = [] if isinstance(pole_sets, _TEXT) else list(cast(Any, pole_sets))
     if isinstance(orders, _TEXT) or (orders is not None and not hasattr(orders, "__len__")):
         raise PoleError(f"orders must be a list of ints, one per channel; got "
@@ -149,7 +169,7 @@ def _checked_sets(pole_sets: object, orders: Sequence[int] | None,
                         f"given), got {pole_sets!r} (empty or not matching orders={orders!r})."
                         " Fix: e.g. [[-1, -2], [-3]] with orders=[2, 1].")
     return [_checked_poles(s, None if orders is None else orders[i], allow_unstable,
-                           f"channel {i} poles") for i, s in enumerate(sets)]
+                           f"channel {i} poles", dt) for i, s in enumerate(sets)]
 
 
 def _checked_damping(zeta: object, omega_n: object, allow_unstable: bool) -> tuple[float, float]:

@@ -557,7 +557,8 @@ class Planner:
         return Trajectory(pb.system, np.linspace(0.0, tf, pb.N + 1), X,
                           np.hstack([U, U[:, -1:]]), cost=best.cost, stats=stats,
                           problem=problem, params=np.array(list(pb.params.values())),
-                          substeps=pb.substeps, interpolation=INTERPOLATION[pb.method])
+                          substeps=pb.substeps, interpolation="discrete" if
+                          pb.system.is_discrete else INTERPOLATION[pb.method])
 
 
 def _attempt_stats(a: _Attempt) -> dict:

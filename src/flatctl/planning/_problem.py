@@ -190,6 +190,23 @@ def _check_scalars(N, tf, time_weight, method, margin) -> tuple:
     return int(N), None if tf is None else float(tf), weight, margin
 
 
+def _discrete_horizon(sys: System, N, tf, method: str, obstacles) -> float:
+    """A discrete model's horizon is N steps of its sample time: tf = N dt, fixed."""
+    if method != "multiple-shooting":
+        raise ModelError(f"{sys.name!r} is a discrete-time model: its steps x[k+1] = f(x[k], "
+                         f"u[k]) are the transcription; method {method!r} (a collocation of "
+                         "dx/dt) does not apply. Fix: the default method.")
+    if isinstance(N, bool) or not isinstance(N, (int, np.integer)) or N < 2:
+        return tf       # _check_scalars names it
+    horizon = N * sys.dt
+    if tf is not None and abs(float(tf) - horizon) > 1e-9 * horizon:
+        raise InputError(f"tf = {tf!r} s, but {sys.name!r} is a discrete-time model: its "
+                         f"horizon is N steps of dt = {sys.dt:g} s, N = {N}: tf = {horizon:g}. "
+                         f"Fix: N = {float(tf) / sys.dt:g} steps (an integer), or leave tf "
+                         "out.")
+    return horizon
+
+
 @dataclass(frozen=True, eq=False, repr=False)
 class OCPProblem:
     """The description of an optimal control problem, as a Trajectory keeps it.
@@ -271,6 +288,8 @@ class OCPProblem:
             raise ModelError(f"{sys.name!r} has no inputs: there is nothing to plan (its "
                              "motion from x0 is fixed by its dynamics). Fix: plan a model "
                              "with inputs, or simulate this one.")
+        if sys.is_discrete:
+            tf = _discrete_horizon(sys, N, tf, method, obstacles)
         N, tf, weight, margin = _check_scalars(N, tf, time_weight, method, obstacle_margin)
         L, phi = _costs(sys, cost, terminal_cost, Q, R, x_ref, u_ref)
         named = (*named_constraints(sys, constraints, "path"),

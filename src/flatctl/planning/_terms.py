@@ -4,7 +4,8 @@ Everything here is CasADi built from sympy through the one bridge
 (:func:`flatctl.compile.casadi_function`), so the costs and constraints users write are
 differentiated exactly. With h = tf / N, t_k = k h and the input held on each interval:
 
-- running cost: Simpson's rule on each interval,
+- running cost (a discrete model: the sum over its steps of L(x_k, u_k, t_k), default
+  sum u_k' R u_k, as python-control's discrete costs): Simpson's rule on each interval,
   h/6 (L(x_k, u_k, t_k) + 4 L(x_k+1/2, u_k, t_k + h/2) + L(x_k+1, u_k, t_k+1)), with
   x_k+1/2 the midpoint of the transcription's own interpolant (fourth order like the
   transcriptions); the default (no cost given) is h sum u_k' R u_k, exact for held inputs;
@@ -106,7 +107,13 @@ def nlp_cost(pb, X, U, T, p, given, xf, mids, h):
     """The NLP objective (CasADi SX) of the problem ``pb`` (see the module)."""
     sys, N = pb.system, pb.N
     tf = T if pb.tf is None else pb.tf
-    if pb.cost is None:
+    if sys.is_discrete:     # a sum over the steps (python-control's discrete costs)
+        if pb.cost is None:
+            cost = ca.sum1(ca.sum2(U * ca.mtimes(ca.DM(pb.R), U)))
+        else:
+            left = _interval_values(sys, [pb.cost], X, U, p, mids, h, N)[0]
+            cost = ca.sum2(left)
+    elif pb.cost is None:
         cost = h * ca.sum1(ca.sum2(U * ca.mtimes(ca.DM(pb.R), U)))
     else:
         left, mid, right = _interval_values(sys, [pb.cost], X, U, p, mids, h, N)
@@ -156,6 +163,8 @@ def _path_rows(sys, c: Constraint, X, U, p, mids, h, N):
     if not has_x:
         return left.T
     nodes = [left, right[:, N - 1]]
+    if sys.is_discrete:     # the samples are all there is
+        return ca.horzcat(*nodes).T
     if c.kind == "le":
         nodes += [mid, right[:, :N - 1]] if has_u else [mid]
     return ca.horzcat(*nodes).T

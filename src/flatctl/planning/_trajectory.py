@@ -35,7 +35,7 @@ from ..symbolic import System, html_table, short
 
 __all__ = ["Trajectory", "flat_outputs"]
 
-_INTERPOLATIONS = ("rk4", "hermite")
+_INTERPOLATIONS = ("rk4", "hermite", "discrete")
 #: Most RK4 substeps per interval a trajectory (and the planner) uses.
 MAX_SUBSTEPS = 64
 
@@ -61,7 +61,7 @@ def _frozen_array(value, name: str, ndim: int) -> np.ndarray:
 @lru_cache(maxsize=32)
 def flat_outputs(sys: System, outputs: tuple[str, ...]):
     """:func:`flatctl.flat.flatness` of ``sys`` for named outputs, computed once."""
-    return flatness_of(sys, list(outputs))
+    return flatness_of(sys, list(outputs), reformulate=False)   # the trajectory's own states
 
 
 class _Identity:
@@ -142,8 +142,9 @@ class Trajectory:
         The problem description that produced it (:class:`flatctl.planning.OCPProblem`).
     params : ndarray
         Values of the system parameters, in ``system.parameters`` order.
-    interpolation : {"rk4", "hermite"}
-        The interpolant consistent with the transcription.
+    interpolation : {"rk4", "hermite", "discrete"}
+        The interpolant consistent with the transcription (``"discrete"``: a
+        discrete-time model's samples, each held until the next).
     substeps : int
         RK4 steps per interval of the ``"rk4"`` interpolant (the planner's multiple
         shooting substeps; 1 by default).
@@ -240,7 +241,9 @@ class Trajectory:
         s, h = np.maximum(tt - times[k], 0.0), times[k + 1] - times[k]
         xk, uk = self.states[:, k], self.inputs[:, k]
         p = self.params.reshape(-1, 1)
-        if self.interpolation == "rk4":
+        if self.interpolation == "discrete":      # the sample held until the next
+            x = xk
+        elif self.interpolation == "rk4":
             x = rk4_function(self.system, self.substeps)(xk, uk, p, s[None, :])
         else:
             x = hermite_function(self.system)(xk, self.states[:, k + 1], uk, p, h[None, :],

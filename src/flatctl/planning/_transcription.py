@@ -14,7 +14,9 @@ constant on each interval (zero-order hold, u_k on [t_k, t_k+1)). Two transcript
   cubic Hermite polynomial through (x_k, f_k), (x_k+1, f_k+1)
   (:func:`flatctl.compile.hermite_function`).
 
-Both are fourth order. Every CasADi expression here comes from
+Both are fourth order. A discrete-time model is its own transcription: the defects are
+x_k+1 - f(x_k, u_k) with h its sample time, and its trajectory holds each sample
+(interpolation ``"discrete"``). Every CasADi expression here comes from
 :func:`flatctl.compile.dynamics_function` and its integrators; nothing in this module
 converts sympy itself.
 """
@@ -33,7 +35,8 @@ __all__ = ["INTERPOLATION", "METHODS", "Layout", "interval_maps"]
 
 #: The transcriptions :func:`interval_maps` knows.
 METHODS = ("multiple-shooting", "collocation")
-#: The interpolant that is consistent with each transcription.
+#: The interpolant that is consistent with each transcription (a discrete model:
+#: ``"discrete"``, the sample held).
 INTERPOLATION = {"multiple-shooting": "rk4", "collocation": "hermite"}
 
 
@@ -47,6 +50,9 @@ def interval_maps(sys: System, method: str, X, U, p, h, substeps: int = 1):
     length s / substeps).
     """
     N = U.shape[1]
+    if sys.is_discrete:     # the steps are the model: x[k+1] = f(x[k], u[k]); no midpoint
+        f = dynamics_function(sys).map(N)
+        return X[:, 1:] - f(X[:, :-1], U, p), X[:, :-1]
     if method == "multiple-shooting":
         rk4 = rk4_function(sys, substeps).map(N)
         return X[:, 1:] - rk4(X[:, :-1], U, p, h), rk4(X[:, :-1], U, p, h / 2)
@@ -97,6 +103,8 @@ def integration_error(sys: System, method: str, X, U, p, h: float, substeps: int
     collocation) -- the local errors added up, as a re-integration accumulates them
     (step doubling: the finer step's own error is 16 times smaller)."""
     N = U.shape[1]
+    if sys.is_discrete:
+        return 0.0      # the nodes are the model's own steps: nothing is integrated
     finer = 2 * substeps if method == "multiple-shooting" else 8
     step = rk4_function(sys, finer).map(N)
     P = np.tile(np.asarray(p, dtype=float).reshape(-1, 1), (1, N))

@@ -35,7 +35,7 @@ import casadi as ca
 import numpy as np
 
 from .._c import casadi_source, find_compiler, load_shared, source_tag
-from ..compile import rk4_function
+from ..compile import plant_step
 from ..errors import CodegenError, InputError, ModelError
 
 __all__ = ["BACKENDS", "CFLAGS", "CHUNK_STEPS", "MAX_INLINE_INSTRUCTIONS", "ChunkedMap", "Rollout",
@@ -101,7 +101,7 @@ def step_function(sys, controller, dt: float, params=()) -> ca.Function:
         u, m_next = controller.function(x, r), m
     else:
         u, m_next = controller.function(x, r, m, dt)
-    x_next = rk4_function(sys)(x, u + w, ca.DM(list(params)), dt)
+    x_next = plant_step(sys)(x, u + w, ca.DM(list(params)), dt)
     # dense outputs: a structurally zero command (u = 0) must still be written as zeros
     x_next, m_next, u = (ca.densify(e) for e in (x_next, m_next, u))
     step = ca.Function("flatctl_step", [x, m, r, w], [x_next, m_next, u],

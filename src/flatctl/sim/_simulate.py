@@ -29,8 +29,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..compile import fallback_index
-from ..errors import ControllerFallbackWarning, ModelError, SimulationError
+from ..compile import check_sample_time, fallback_index
+from ..errors import ControllerFallbackWarning, InputError, ModelError, SimulationError
 from . import _inputs as _setup
 from ._diagnostics import Scores, open_loop_columns, scores
 from ._results import SimulationResult
@@ -81,6 +81,10 @@ def prepare(sys, controller, *, tf, dt, reference, noise_std, params, m0, backen
             outputs=None) -> _Plan:
     """Check every argument and build (or fetch) the compiled rollout."""
     _setup.check_system(sys)
+    dt = check_sample_time(sys, dt, "simulate")
+    if dt is None:
+        raise InputError(f"simulate needs the step dt (s) for the continuous model "
+                         f"{sys.name!r}. Fix: e.g. dt=0.01 (CLI --dt 0.01).")
     n = _setup.steps(tf, dt)
     times = np.arange(n + 1) * float(dt)
     noise, p = _setup.noise_levels(noise_std, sys), _setup.parameter_values(sys, params)
@@ -163,7 +167,7 @@ def warn_fallbacks(steps: np.ndarray, total: int, dt: float, what: str = "the ru
                       "where.", ControllerFallbackWarning, stacklevel=3)
 
 
-def simulate(sys, controller, x0, *, tf: float, dt: float, reference=None,
+def simulate(sys, controller, x0, *, tf: float, dt: float | None = None, reference=None,
              noise_std=0.0, seed: int | None = None, params=None, m0=None,
              backend: str = "auto", outputs=None) -> SimulationResult:
     """Closed-loop (or open-loop) rollout with zero-order hold, RK4 plant and input noise.
@@ -178,7 +182,8 @@ def simulate(sys, controller, x0, *, tf: float, dt: float, reference=None,
         loop (u = u_d from ``reference``).
     x0 : array_like, shape (nx,)
     tf, dt : float
-        Horizon and sample period (s); n = floor(tf / dt) steps (tf rounded down).
+        Horizon and sample period (s); n = floor(tf / dt) steps (tf rounded down). A
+        discrete-time model steps by its own sample time: dt is then that (or None).
     reference : optional
         None (the controller's ``default_reference``: a pose goal, or nothing for a
         regulator), a row, an object with ``flat(t)`` (a Trajectory; (nr, len(t)) rows), a

@@ -83,7 +83,8 @@ def change_coordinates(
     check_points: int = 25,
     seed: int = 0,
 ) -> System:
-    """Express ``sys`` in new states z = phi(x), deriving z' by the chain rule.
+    """Express ``sys`` in new states z = phi(x), deriving z' by the chain rule (a
+    discrete model: z[k+1] = phi(f(psi(z), u))).
 
     Parameters
     ----------
@@ -138,13 +139,19 @@ def change_coordinates(
     phi = _named(sys, forward, new.states, "forward", old_syms)
     psi = _named(sys, inverse, sys.states, "inverse", new_syms)
     notes = _check_inverse(sys, phi, psi, seed, check_points)
-    raw = sp.Matrix([phi[z] for z in new.states]).jacobian(sys.states) * sys.f
+    if sys.is_discrete:     # z[k+1] = phi(f(psi(z), u)): no derivative needed
+        step = dict(zip(sys.states, sys.f))
+        raw = sp.Matrix([phi[z].xreplace(step) for z in new.states])
+        notes.append("update derived as z[k+1] = phi(f(x, u)) at x = psi(z)")
+    else:
+        raw = sp.Matrix([phi[z] for z in new.states]).jacobian(sys.states) * sys.f
+        notes.append("dynamics derived by the chain rule z' = Dphi(x) f(x, u) at x = psi(z)")
     rows = [sp.simplify(sp.trigsimp(sp.simplify(e.xreplace(psi)))) for e in raw]
-    notes.append("dynamics derived by the chain rule z' = Dphi(x) f(x, u) at x = psi(z)")
     kept = set(sys.input_names) | set(sys.parameter_names)  # the new states have none
     return System(name, new.states, new.inputs, new.parameters, sp.ImmutableMatrix(rows),
                   notes=tuple(sys.notes) + tuple(notes),
-                  units={k: v for k, v in sys.units.items() if k in kept})
+                  units={k: v for k, v in sys.units.items() if k in kept}, kind=sys.kind,
+                  dt=sys.dt)
 
 
 _POSE_STATES = ("x", "y", "theta")
@@ -210,7 +217,8 @@ def goal_frame(sys: System | None = None) -> System:
     world = System.create(f"{sys.name}-world", [rename[n] for n in sys.state_names],
                           sys.inputs, [e.xreplace({sys[n]: sp.Symbol(rename[n], real=True)
                                                     for n in sys.state_names}) for e in sys.f],
-                          [*sys.parameters, "x_g", "y_g", "theta_g"])
+                          [*sys.parameters, "x_g", "y_g", "theta_g"], kind=sys.kind,
+                          dt=sys.dt)
     xw, yw, thw = (world[rename[n]] for n in need)
     xg, yg, thg = world["x_g"], world["y_g"], world["theta_g"]
     fx, fy, fth = goal_frame_map(xw, yw, thw, (xg, yg, thg))

@@ -26,10 +26,11 @@ from ..errors import ModelError
 from ._expression import _parse
 from ._expression_tokens import _IDENT, _RESERVED, FUNCTIONS, _show
 from ._identifiers import MAX_NAME_LENGTH
-from ._system import System
+from ._system import KINDS, System
 
 _TOP_KEYS = ("name", "states", "inputs", "parameters", "positive", "nonnegative",
-             "dynamics", "lyapunov", "flatness", "assumptions", "domain", "units", "plan")
+             "dynamics", "lyapunov", "flatness", "assumptions", "domain", "units", "plan",
+             "kind", "dt")
 _SECTIONS = {"lyapunov": ("V", "law", "equilibrium", "region"), "flatness": ("outputs",)}
 
 
@@ -110,13 +111,32 @@ def _dynamics(data: Mapping, lists: Mapping[str, list[str]], source: str) -> Sys
     symbols = {n: sp.Symbol(n, real=True, **assume.get(n, {})) for n in names}
     rows = [_parse(table[s], symbols, f"{source}: [dynamics].{s}",
                    parameters=lists["parameters"]) for s in states]
+    kind, dt = _kind(data, source)
     try:
         return System.create(data["name"], [symbols[n] for n in states],
                              [symbols[n] for n in lists["inputs"]], rows,
                              [symbols[n] for n in lists["parameters"]], lists["positive"],
-                             lists["nonnegative"])
+                             lists["nonnegative"], kind=kind, dt=dt)
     except ModelError as exc:
         raise ModelError(f"{source}: {exc}") from exc
+
+
+def _kind(data: Mapping, source: str) -> tuple[str, float | None]:
+    """``kind = "discrete"`` (each [dynamics] entry is x[k+1]) and its ``dt``."""
+    kind = data.get("kind", "continuous")
+    if kind not in KINDS:
+        raise ModelError(f"{source}: kind must be one of {list(KINDS)}; got {_show(kind)}. "
+                         "Fix: kind = \"discrete\" when each [dynamics] entry gives x[k+1], "
+                         "else leave it out.")
+    dt = data.get("dt")
+    if dt is not None and kind != "discrete":
+        raise ModelError(f"{source}: dt is the sample time of a discrete model; this one is "
+                         "continuous. Fix: add kind = \"discrete\", or drop dt.")
+    if dt is not None and (isinstance(dt, bool) or not isinstance(dt, (int, float)) or
+                           not 0 < dt < float("inf")):
+        raise ModelError(f"{source}: dt must be a number of seconds > 0; got {_show(dt)}. "
+                         "Fix: e.g. dt = 0.1.")
+    return kind, (None if dt is None else float(dt))
 
 
 def _allowed(system: System, what: str) -> tuple[dict, dict]:

@@ -1,4 +1,4 @@
-"""Symbolic control systems: dx/dt = f(x, u, p).
+"""Symbolic control systems: dx/dt = f(x, u, p), or x[k+1] = f(x[k], u[k], p).
 
 The object every stage of flatctl starts from (eqs 3.6, 3.7 and the polar form 3.9
 are all instances). A :class:`System` owns its symbols: states and inputs are real
@@ -8,6 +8,12 @@ symbols *by name*, so ``sympy.Symbol("x")`` and the system's real ``x`` are the 
 thing to flatctl; a name the system does not declare is a :class:`ModelError`.
 
 A feedback *law* is a mapping ``{input: expression in states and parameters}``.
+
+A system is continuous-time (``kind = "continuous"``, f is dx/dt) or discrete-time
+(``kind = "discrete"``, f is the next state x[k+1] after a sample time ``dt``, 1 by
+default). Every stage reads ``kind``: a derivative along a discrete model
+(:meth:`System.time_derivative`) is refused with the fix -- its counterpart is the
+difference :meth:`System.difference`, V(f(x)) - V(x).
 
 A system may carry the *units* of its names (``{"x": "m", "kappa": "1/m"}``, text for
 plots and reports, never computed with; :mod:`flatctl.symbolic._units`); they are not
@@ -32,7 +38,10 @@ from ._display import short
 from ._identifiers import symbol_name_problem, system_name_problem
 from ._units import Units, check_units
 
-__all__ = ["System", "Law", "check_parameter_sign", "plain_number"]
+__all__ = ["KINDS", "System", "Law", "check_parameter_sign", "plain_number"]
+
+#: The kinds of model: f is dx/dt, or the next state x[k+1].
+KINDS = ("continuous", "discrete")
 
 #: A law as flatctl stores it: input symbol -> expression in states and parameters.
 Law = Mapping[sp.Symbol, sp.Expr]
@@ -171,6 +180,10 @@ class System:
         simulation, compiled laws and trackers use them where a call passes none, so the
         Python door and the command line give one answer. Empty by default. Not part of
         equality (:meth:`with_values`).
+    kind : {"continuous", "discrete"}
+        ``f`` is dx/dt, or the next state x[k+1].
+    dt : float or None
+        The sample time of a discrete model (s; > 0), None for a continuous one.
     """
 
     name: str
@@ -181,6 +194,8 @@ class System:
     notes: tuple[str, ...] = field(default=(), compare=False)
     units: Mapping[str, str] = field(default_factory=Units, compare=False)
     values: Mapping[str, float] = field(default_factory=dict, compare=False, repr=False)
+    kind: str = "continuous"
+    dt: float | None = None
     _by_name: Mapping[str, sp.Symbol] = field(init=False, repr=False, compare=False)
     #: the symbols an expression may use: (states and parameters, and inputs too)
     _allowed: tuple[frozenset, frozenset] = field(init=False, repr=False, compare=False)
@@ -197,6 +212,8 @@ class System:
         positive: Iterable[str] = (),
         nonnegative: Iterable[str] = (),
         units: Mapping[str | sp.Symbol, str] | None = None,
+        kind: str = "continuous",
+        dt: float | None = None,
     ) -> System:
         """Build and validate a system.
 
@@ -213,6 +230,10 @@ class System:
             Names among ``parameters`` (or states) that carry that assumption.
         units : mapping, optional
             ``{name: unit}`` for states, inputs and parameters, e.g. ``{"x": "m"}``.
+        kind : {"continuous", "discrete"}
+            ``"discrete"``: ``dynamics`` give the next state x[k+1] = f(x[k], u[k], p).
+        dt : float, optional
+            The sample time of a discrete model (default 1); not for a continuous one.
 
         Raises
         ------
@@ -260,7 +281,25 @@ class System:
         rows = [cls._canonical(by_name, allowed, e, f"dynamics of {s.name!r} in {name!r}")
                 for s, e in zip(xs, rows)]
         return cls(name, xs, us, ps, sp.ImmutableMatrix(rows),
-                   units=check_units(units, by_name, repr(name)))
+                   units=check_units(units, by_name, repr(name)), kind=kind,
+                   dt=(1.0 if dt is None and kind == "discrete" else dt))
+
+    @classmethod
+    def discrete(cls, name: str, states, inputs, update, parameters=(), *, dt: float = 1.0,
+                 **options) -> System:
+        """A discrete-time system x[k+1] = f(x[k], u[k], p) with sample time ``dt``
+        (:meth:`create` with ``kind="discrete"``; ``update`` as ``dynamics`` there).
+
+        Examples
+        --------
+        >>> import sympy as sp
+        >>> x, u = sp.symbols("x u")
+        >>> sys = System.discrete("halving", [x], [u], {x: x / 2 + u}, dt=0.1)
+        >>> sys.kind, sys.dt, sys.difference(x**2)
+        ('discrete', 0.1, -x**2 + (u + x/2)**2)
+        """
+        return cls.create(name, states, inputs, update, parameters, kind="discrete", dt=dt,
+                          **options)
 
     @staticmethod
     def _dynamics_rows(name, xs, dynamics) -> list[sp.Expr]:
@@ -325,6 +364,21 @@ class System:
         if self.f.shape != (len(self.states), 1):
             raise ModelError(f"f of {self.name!r} has shape {self.f.shape}; expected "
                              f"({len(self.states)}, 1).")
+        if self.kind not in KINDS:
+            raise ModelError(f"kind of {self.name!r} must be one of {KINDS}; got "
+                             f"{self.kind!r}. Fix: kind=\"discrete\" for x[k+1] = f(x[k], "
+                             "u[k]), else leave it out.")
+        if self.kind == "continuous" and self.dt is not None:
+            raise ModelError(f"dt is the sample time of a discrete model; {self.name!r} is "
+                             f"continuous (got dt = {self.dt!r}). Fix: kind=\"discrete\", or "
+                             "drop dt.")
+        if self.kind == "discrete":
+            dt = self.dt
+            if isinstance(dt, bool) or not isinstance(dt, (int, float)) or not (
+                    0 < dt < math.inf):
+                raise ModelError(f"dt of the discrete model {self.name!r} must be a finite "
+                                 f"number of seconds > 0; got {dt!r}. Fix: e.g. dt = 0.1.")
+            object.__setattr__(self, "dt", float(dt))
         object.__setattr__(self, "_by_name", by_name)
         object.__setattr__(self, "units", check_units(self.units, by_name, repr(self.name)))
         object.__setattr__(self, "values", self._checked_values(self.values))
@@ -441,13 +495,54 @@ class System:
         """f(x, law(x), p): the closed-loop vector field."""
         return self.f.xreplace(self.law(law))
 
+    @property
+    def is_discrete(self) -> bool:
+        return self.kind == "discrete"
+
+    def require_continuous(self, stage: str) -> None:
+        """Raise ModelError when this model is discrete-time: ``stage`` needs dx/dt."""
+        if self.is_discrete:
+            raise ModelError(f"{stage} needs a time derivative along the dynamics, and "
+                             f"{self.name!r} is a discrete-time model (x[k+1] = f(x[k], u[k]), "
+                             f"dt = {self.dt:g} s): it has none. Fix: a continuous model "
+                             "(kind = \"continuous\"), or a stage that works on steps "
+                             "(verify with Delta V, simulate, plan, TV-LQR, MPC).")
+
+    def next_value(self, expr, law: Mapping | None = None) -> sp.Expr:
+        """``expr`` one step later, expr(f(x, u)) (discrete models; with ``law`` the
+        inputs are replaced by it first)."""
+        e = self.expr(expr, "expression to advance")
+        update = self.f if law is None else self.closed_loop(law)
+        if law is not None:
+            e = e.xreplace(self.law(law))
+        return e.xreplace(dict(zip(self.states, update)))
+
+    def difference(self, expr, law: Mapping | None = None) -> sp.Expr:
+        """Delta of ``expr`` along a discrete model: expr(f(x, u)) - expr(x), the
+        counterpart of the time derivative (not simplified)."""
+        if not self.is_discrete:
+            raise ModelError(f"difference() is the step of a discrete model; {self.name!r} is "
+                             "continuous. Fix: time_derivative().")
+        e = self.expr(expr, "expression to difference")
+        if law is not None:
+            e = e.xreplace(self.law(law))
+        return self.next_value(expr, law) - e
+
+    def change_along(self, expr, law: Mapping | None = None) -> sp.Expr:
+        """The time derivative (continuous) or the one-step difference (discrete) of
+        ``expr``: what a Lyapunov function must make negative."""
+        return self.difference(expr, law) if self.is_discrete else \
+            self.time_derivative(expr, law)
+
     def time_derivative(self, expr, law: Mapping | None = None) -> sp.Expr:
         """d/dt of ``expr`` along the dynamics: grad(expr) . f (not simplified).
 
         With ``law`` the inputs are replaced by it (closed loop); without, the result
         may contain inputs. ``expr`` may contain inputs only when no law is given
-        (inputs are then treated as constants, as in a Lie derivative).
+        (inputs are then treated as constants, as in a Lie derivative). Refused for a
+        discrete model (:meth:`difference` is its counterpart).
         """
+        self.require_continuous("time_derivative()")
         e = self.expr(expr, "expression to differentiate")
         field_ = self.f if law is None else self.closed_loop(law)
         if law is not None:
@@ -463,14 +558,17 @@ class System:
             "inputs": list(self.input_names),
             "parameters": list(self.parameter_names),
             "dynamics": {s.name: str(e) for s, e in zip(self.states, self.f)},
+            "kind": self.kind,
+            "dt": self.dt,
         }
         if self.units:
             out["units"] = dict(self.units)
         return out
 
     def latex(self) -> str:
-        rows = r" \\ ".join(rf"\dot{{{sp.latex(s)}}} &= {sp.latex(e)}"
-                            for s, e in zip(self.states, self.f))
+        left = (lambda s: rf"{sp.latex(s)}[k+1]") if self.is_discrete else \
+            (lambda s: rf"\dot{{{sp.latex(s)}}}")
+        rows = r" \\ ".join(rf"{left(s)} &= {sp.latex(e)}" for s, e in zip(self.states, self.f))
         return rf"\begin{{aligned}} {rows} \end{{aligned}}"
 
     def _repr_latex_(self) -> str:
@@ -478,13 +576,18 @@ class System:
 
     def __repr__(self) -> str:
         group = lambda names: "(" + short(", ".join(names)) + ")"
+        kind = f", discrete dt={self.dt:g}" if self.is_discrete else ""
         return (f"System({short(self.name, 40)!r}, states={group(self.state_names)}, inputs="
-                f"{group(self.input_names)}, parameters={group(self.parameter_names)})")
+                f"{group(self.input_names)}, parameters={group(self.parameter_names)}{kind})")
 
     def __str__(self) -> str:
         lines = [f"{self.name}: states {list(self.state_names)}, inputs "
                  f"{list(self.input_names)}, parameters {list(self.parameter_names)}"]
-        lines += [f"  d{s.name}/dt = {e}" for s, e in zip(self.states, self.f)]
+        if self.is_discrete:
+            lines[0] += f", discrete-time, dt = {self.dt:g} s"
+            lines += [f"  {s.name}[k+1] = {e}" for s, e in zip(self.states, self.f)]
+        else:
+            lines += [f"  d{s.name}/dt = {e}" for s, e in zip(self.states, self.f)]
         return "\n".join(lines)
 
 

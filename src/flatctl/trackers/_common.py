@@ -5,8 +5,8 @@
 - :func:`sample_times` / :func:`uniform_step`: the sample times t_k = k dt of a reference,
   and the step of a given grid (equally spaced, at least two);
 - :func:`discrete_jacobians`: A_k, B_k of the RK4 step x_k+1 = F(x_k, u_k)
-  (:func:`flatctl.compile.rk4_function`, input held over h) at many points in one call --
-  exact Jacobians by CasADi, through the one bridge;
+  (:func:`flatctl.compile.plant_step`, input held over h; a discrete model's own update)
+  at many points in one call -- exact Jacobians by CasADi, through the one bridge;
 - :func:`bounds_key`: ``{name: (lo, hi)}`` checked and sorted;
 - :func:`check_weights`: the weights Q >= 0 and R > 0 of a quadratic tracking cost.
 """
@@ -20,7 +20,7 @@ from collections.abc import Mapping
 import casadi as ca
 import numpy as np
 
-from ..compile import rk4_function
+from ..compile import plant_step
 from ..errors import InputError, ModelError
 from ..symbolic import System
 
@@ -30,10 +30,11 @@ __all__ = ["bounds_key", "check_reference", "check_weights", "discrete_jacobians
 
 @functools.lru_cache(maxsize=32)
 def _jacobian_function(sys: System) -> ca.Function:
-    """``(x, u, p, h) -> (A, B, x_next)`` of the RK4 step, through the one bridge."""
+    """``(x, u, p, h) -> (A, B, x_next)`` of the RK4 step (a discrete model: of its update
+    f itself), through the one bridge."""
     x, u = ca.SX.sym("x", sys.nstates), ca.SX.sym("u", sys.ninputs)
     p, h = ca.SX.sym("p", len(sys.parameters)), ca.SX.sym("h")
-    nxt = rk4_function(sys)(x, u, p, h)
+    nxt = plant_step(sys)(x, u, p, h)
     return ca.Function("flatctl_rk4_jacobians", [x, u, p, h],
                        [ca.jacobian(nxt, x), ca.jacobian(nxt, u), nxt],
                        ["x", "u", "p", "h"], ["A", "B", "x_next"])

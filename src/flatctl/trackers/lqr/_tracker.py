@@ -24,7 +24,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from ...compile import CompiledLaw
+from ...compile import CompiledLaw, check_sample_time
 from ...errors import InputError, ModelError
 from ...symbolic import System
 from .._common import (bounds_key, check_reference, check_weights, discrete_jacobians,
@@ -86,12 +86,13 @@ def tv_lqr_gains(sys: System, reference, Q, R, *, dt: float | None = None, times
     Qm, Rm = check_weights(sys, Q, R)
     Qfm = Qm if Qf is None else check_weights(sys, Qf, R)[0]
     if times is None:
+        dt = check_sample_time(sys, dt, "tv_lqr_gains")
         if dt is None:
             raise ModelError("tv_lqr_gains needs dt= (the sample time) or times=. Fix: e.g. "
                              "dt=0.1.")
         times = sample_times(reference, dt)
     times = np.asarray(times, dtype=float)
-    h = uniform_step(times)
+    h = check_sample_time(sys, uniform_step(times), "tv_lqr_gains (times)")
     if params is None and len(np.ravel(reference.params)) != len(sys.parameters) and sys.values:
         params = [sys.values[p.name] for p in sys.parameters]
     p = reference.params if params is None else np.asarray(params, dtype=float)
@@ -135,8 +136,8 @@ class LQRTracker(CompiledLaw):
     #: a sweep's workers can build the tracker again (see :func:`flatctl.sim.sweep`).
     recipe: tuple | None = None
 
-    def __init__(self, sys: System, reference, Q, R, *, dt: float, bounds=None, Qf=None,
-                 frozen: bool = False, outputs=None, backend: str = "auto"):
+    def __init__(self, sys: System, reference, Q, R, *, dt: float | None = None, bounds=None,
+                 Qf=None, frozen: bool = False, outputs=None, backend: str = "auto"):
         check_reference(sys, reference)
         key = bounds_key(bounds)
         law, values = _law(sys, key, None if outputs is None else tuple(outputs))
@@ -144,6 +145,7 @@ class LQRTracker(CompiledLaw):
         self.system, self.trajectory = sys, reference
         self.Q, self.R = check_weights(sys, Q, R)
         self.Qf = self.Q if Qf is None else check_weights(sys, Qf, R)[0]
+        dt = check_sample_time(sys, dt, "lqr_tracker")
         self.frozen, self.dt = bool(frozen), float(dt)
         self.bounds = dict(key)
         self.times, self.gains, self.cost_to_go = tv_lqr_gains(
@@ -199,7 +201,8 @@ class LQRTracker(CompiledLaw):
                 f"{self.dt:g} s, bounds={self.bounds})")
 
 
-def lqr_tracker(sys: System, reference, Q, R, *, dt: float, bounds: Mapping | None = None,
+def lqr_tracker(sys: System, reference, Q, R, *, dt: float | None = None,
+                bounds: Mapping | None = None,
                 Qf=None, frozen: bool = False, outputs=None,
                 backend: str = "auto") -> LQRTracker:
     """Time-varying LQR along ``reference`` for any model: exact Jacobians of the
