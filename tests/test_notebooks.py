@@ -66,11 +66,11 @@ def _errors(nb) -> list:
             if o.get("output_type") == "error"]
 
 
-def test_the_six_notebooks_exist():
+def test_the_seven_notebooks_exist():
     assert [p.name for p in NOTEBOOK_PATHS] == [
         "01_pose_stabilization.ipynb", "02_trajectory_tracking.ipynb",
         "03_gain_design.ipynb", "04_codegen.ipynb", "05_your_own_model.ipynb",
-        "06_choosing_a_tracker.ipynb"]
+        "06_choosing_a_tracker.ipynb", "07_optimal_control.ipynb"]
 
 
 def test_plotting_cells_are_found_by_their_calls():
@@ -126,4 +126,4 @@ def test_plotting_notebooks_have_figures():
               for p in NOTEBOOK_PATHS}
     assert counts == {"01_pose_stabilization": 2, "02_trajectory_tracking": 3,
                       "03_gain_design": 1, "04_codegen": 0, "05_your_own_model": 5,
-                      "06_choosing_a_tracker": 3}
+                      "06_choosing_a_tracker": 3, "07_optimal_control": 3}
