@@ -14,6 +14,7 @@ May import: :mod:`flatctl.errors`, :mod:`flatctl.symbolic` (and python-control).
 """
 
 from ._flatness import FlatnessResult, FlatParametrization, extend, flatness
+from ._reformulate import InputSubstitution, Reformulation
 from ._error_dynamics import error_dynamics
 from ._gain_check import COEF_RTOL, POLE_RTOL, POLE_SAFETY, GainCheck, check_gains
 from ._gains import (
@@ -34,6 +35,8 @@ __all__ = [
     "POLE_SAFETY",
     "ROUND_TRIP_TOL",
     "FlatParametrization",
+    "InputSubstitution",
+    "Reformulation",
     "FlatnessResult",
     "GainCheck",
     "GainDesign",
