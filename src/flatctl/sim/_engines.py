@@ -147,8 +147,10 @@ def _client(scheduler, workers):
     if _is_client(scheduler):
         return scheduler, []
     if scheduler == "dask":
+        # every listener on the loopback interface only: nothing on the network can
+        # reach the scheduler or the workers (and no dashboard at all)
         cluster = LocalCluster(n_workers=max(1, int(workers or os.cpu_count() or 1)),
-                               threads_per_worker=1, processes=True,
+                               threads_per_worker=1, processes=True, host="127.0.0.1",
                                dashboard_address=None, silence_logs=logging.ERROR)
         client = Client(cluster)
         return client, [client, cluster]

@@ -399,6 +399,12 @@ class System:
                 raise ModelError(f"the value of {name!r} of {self.name!r} must be a finite "
                                  f"number{' > 0' if names[name].is_positive else ''}; got "
                                  f"{value!r}.")
+            if (names[name].is_positive or names[name].is_nonnegative) and \
+                    0 < v < SMALLEST_NORMAL:
+                raise ModelError(f"the value of {name!r} of {self.name!r} is {value!r}, below "
+                                 f"the smallest normal double {SMALLEST_NORMAL:g} (a subnormal: "
+                                 "its reciprocal overflows). Fix: the value in other units, "
+                                 "or 0 where the parameter may vanish.")
             out[name] = v
         return MappingProxyType(out)
 
