@@ -3,10 +3,12 @@
 Owns :func:`verify_lyapunov` and its result (:class:`LyapunovResult`, :class:`Verdict`),
 regions (:class:`Region`: global, ball, box, sublevel set), the certificates behind every
 claim (:class:`Claim` and the certificate types; sign facts :class:`SignFact` from a
-library of rules stated with their exact checks; exact real zero sets; LaSalle's
-invariant set; sums of squares with exact rational Gram matrices; interval branch and
-bound; exact counterexamples), and the independent checker that accepts a claim only
-after re-verifying its certificate exactly. "unknown" is an honest answer.
+library of rules stated with their exact checks, monotone and convex functions among
+them; exact case splits of piecewise terms; exact real zero sets; LaSalle's invariant
+set; sums of squares with exact rational Gram matrices, also times a positivity
+multiplier; interval branch and bound; exact counterexamples), and the independent
+checker that accepts a claim only after re-verifying its certificate exactly. "unknown"
+is an honest answer.
 
 May import: :mod:`flatctl.errors`, :mod:`flatctl.symbolic`. Sympy, numpy, mpmath; CVXPY
 with Clarabel for sums of squares (loaded on first use); no CasADi, no python-control.

@@ -17,7 +17,13 @@ certificate types:
 - :class:`~flatctl.verify._lasalle.LaSalle` -- the invariant set, round by round;
 - :class:`InvariantFamily` -- a family of solutions through the equilibrium on which V-dot
   vanishes (so the equilibrium is not asymptotically stable);
-- :class:`~flatctl.verify._counterexamples.Counterexample` -- an exact point refuting a sign.
+- :class:`~flatctl.verify._counterexamples.Counterexample` -- an exact point refuting a sign;
+- :class:`~flatctl.verify._piecewise.ByCases` -- a case split of piecewise terms, a term
+  split on every piece;
+- :class:`~flatctl.verify._multipliers.ByMultiplier` -- a sum of squares of m * p with m
+  > 0 off the equilibrium;
+- :class:`~flatctl.verify._strictness.ByLocalDecrease` -- V-dot < 0 on a ball about the
+  equilibrium except there.
 """
 
 from __future__ import annotations

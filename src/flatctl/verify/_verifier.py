@@ -11,12 +11,19 @@ domains) or on a region:
 
 1. the equilibrium is one (f(x_eq) = 0) and V(x_eq) = 0;
 2. V-dot identically zero? (a conserved V: stable, and LaSalle decides);
-3. V positive definite: term by term with the zero set solved exactly, a definite
-   quadratic form, or a sum of squares; otherwise a counterexample (an exact point);
-4. V-dot <= 0: term by term, a quadratic form, a sum of squares (S-procedure on the
-   region), interval arithmetic on a bounded region; otherwise a counterexample;
-5. V-dot < 0 away from the equilibrium: its exact zero set, or a strict certificate;
-6. otherwise LaSalle: the largest invariant set in {V-dot = 0}, exactly.
+3. V positive definite: term by term (monotone and convex facts for log, roots and exp
+   included) with the zero set solved exactly, piece by piece for piecewise terms, a
+   definite quadratic form, or a sum of squares (also times a positivity multiplier);
+   otherwise a counterexample (an exact point);
+4. V-dot <= 0: term by term, a case split for |a|, max, min, sign, Heaviside and sat, a
+   quadratic form, a sum of squares (S-procedure on the region), interval arithmetic on a
+   bounded region; otherwise a counterexample; failing both, a sum of squares times a
+   multiplier |x - x_eq|^2 or (1 + |x - x_eq|^2)^k (Motzkin);
+5. V-dot < 0 away from the equilibrium: its exact zero set, or a strict certificate (a sum
+   of squares with a margin on the region);
+6. otherwise LaSalle: the largest invariant set in {V-dot = 0}, exactly; failing that, an
+   invariant coordinate family through x_eq (not asymptotically stable), or V-dot < 0 on
+   a ball about x_eq except there (asymptotically stable).
 
 Each claim's certificate goes to the independent checker (:mod:`flatctl.verify._checker`);
 "proven" only when it accepts. Every step runs under a time budget; what runs out or
@@ -246,12 +253,24 @@ def _first_counterexample(claims, pb: Problem) -> Counterexample | None:
             cex = _zero_point_counterexample(cex, pb)
         if isinstance(cex, Counterexample):
             point = dict(cex.point)
-            values = []
-            for expr in (pb.V, pb.vdot_raw):
-                v = value_at(expr, point)
-                values.append(float(v) if v.is_number and v.is_finite else None)
+            values = [_float_at(expr, point) for expr in (pb.V, pb.vdot_raw)]
             return dataclasses.replace(cex, V=values[0], vdot=values[1])
     return None
+
+
+def _float_at(expr: sp.Expr, point: dict) -> float | None:
+    """``expr`` at the exact point to 30 digits, for display (no simplification: at a
+    point with long rationals sympy.simplify of exp and log terms can run for minutes);
+    a removable singularity is taken at its limit."""
+    from ..symbolic import guard_removable
+    e = guard_removable(sp.sympify(expr)).xreplace(point)
+    if e.has(sp.nan, sp.zoo, sp.oo, -sp.oo):
+        e = value_at(expr, point)
+    try:
+        v = sp.N(e, 30)
+    except (TypeError, ValueError, ArithmeticError):
+        return None
+    return float(v) if v.is_number and v.is_real and v.is_finite else None
 
 
 def _zero_point_counterexample(zp: ZeroPoint, pb: Problem) -> Counterexample:
