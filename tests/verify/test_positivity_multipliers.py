@@ -96,7 +96,7 @@ def test_motzkin_about_an_equilibrium_at_one_one():
 
 def test_the_zeros_that_face_the_reduction_are_found_exactly():
     P = sp.expand(MOTZKIN.subs({x: 1 + x, y: 1 + y, z: 1}, simultaneous=True))
-    zeros = _rational_zeros(sp.expand((1 + x**2 + y**2) ** 2 * P), (x, y), None)
+    zeros = _rational_zeros(sp.expand((1 + x**2 + y**2) ** 2 * P), (x, y), (0, 0), None)
     assert sorted(zeros) == sorted([(0, 0), (-2, 0), (0, -2), (-2, -2)])
 
 

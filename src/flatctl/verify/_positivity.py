@@ -7,8 +7,8 @@ a sum of squares only on the boundary of the PSD cone -- it vanishes at points o
 coordinate faces, as (1 + |x|^2)^2 M(1 + x, 1 + y, 1) does at (0, 0), (-2, 0), (0, -2),
 (-2, -2) -- defeats the rounding there; then a facial reduction by its zeros is tried:
 
-1. rational zeros of the product, found by local minimization from a grid and kept only
-   when the product vanishes there exactly;
+1. rational zeros of p (those of the product: m > 0 off x0), found by local minimization
+   from a grid about x0 and kept only when p vanishes there exactly;
 2. coordinates shifted to their centroid (where the Newton polytope also sees the
    directions in which the product grows slowly);
 3. the Newton-polytope monomials z, reduced to the polynomials that vanish at every zero
@@ -92,6 +92,7 @@ def find_multiplier_sos(target: sp.Expr, states, center, *, margin="auto", faces
         homogeneous = sp.Poly(shifted, *states).is_homogeneous
     except sp.PolynomialError:
         return None
+    zeros: list | None = None
     for kind, power in KINDS:
         if kind == "form" and not homogeneous:
             continue
@@ -102,22 +103,28 @@ def find_multiplier_sos(target: sp.Expr, states, center, *, margin="auto", faces
         cert = find_sos(product, states, strict=states, center=dict(zip(states, center)),
                         margin=margin, deadline=deadline)
         if cert is None and faces:
-            cert = _face_reduced(product, states, deadline)
+            if zeros is None:    # those of target: m > 0 off x0, where both vanish
+                zeros = (_rational_zeros(target, states, center, deadline)
+                         if len(states) <= 3 else None) or []
+            cert = _face_reduced(product, states, zeros, deadline)
         if cert is not None:
             return kind, power, cert
     return None
 
 
-def _rational_zeros(poly: sp.Expr, states, deadline) -> list[tuple[sp.Rational, ...]] | None:
-    """Exact rational zeros of ``poly`` near local minima from a grid of starts; None when
-    a start runs to a negative value (then ``poly`` is not >= 0: no certificate)."""
+def _rational_zeros(poly: sp.Expr, states, center,
+                   deadline) -> list[tuple[sp.Rational, ...]] | None:
+    """Exact rational zeros of ``poly`` near local minima from a grid of starts about
+    ``center``; None when a start runs to a negative value (then ``poly`` is not >= 0: no
+    certificate)."""
     from scipy.optimize import minimize
     f = sp.lambdify(states, poly, "numpy")
     grad = sp.lambdify(states, [sp.diff(poly, s) for s in states], "numpy")
     scale = max(abs(float(c)) for c in sp.Poly(poly, *states).coeffs()) or 1.0
     found: list[tuple[sp.Rational, ...]] = []
     with np.errstate(all="ignore"):
-        for start in itertools.product(_GRID, repeat=len(states)):
+        for offset in itertools.product(_GRID, repeat=len(states)):
+            start = [float(c) + d for c, d in zip(center, offset)]
             if deadline is not None and time.monotonic() > deadline:
                 break
             res = minimize(lambda p: float(f(*p)) / scale, np.array(start, dtype=float),
@@ -133,12 +140,10 @@ def _rational_zeros(poly: sp.Expr, states, deadline) -> list[tuple[sp.Rational, 
     return found
 
 
-def _face_reduced(product: sp.Expr, states, deadline) -> SOSCertificate | None:
+def _face_reduced(product: sp.Expr, states, zeros, deadline) -> SOSCertificate | None:
+    """An exact SOS of ``product`` on the polynomials vanishing at its rational ``zeros``."""
     from ._sos_program import _newton_basis
-    if len(states) > 3:
-        return None
-    zeros = _rational_zeros(product, states, deadline)
-    if not zeros:
+    if not zeros or len(states) > 3:
         return None
     shift = tuple(sum(p[k] for p in zeros) / len(zeros) for k in range(len(states)))
     local = sp.expand(product.xreplace({s: s + c for s, c in zip(states, shift)}))
