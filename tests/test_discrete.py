@@ -121,3 +121,83 @@ def test_stages_that_need_a_derivative_refuse(dint):
         flatness(dint, ["x"])
     with pytest.raises(ModelError, match=r"time_derivative\(\) needs a time derivative"):
         dint.time_derivative(X**2)
+
+
+# ---------------------------------------------------------------- verify: Delta V
+R = sp.Rational
+Y = sp.Symbol("y", real=True)
+
+
+@pytest.mark.parametrize("name, update, V, status, verdict, asymptotic", [
+    # x+ = x/2: Delta V = -3/4 x^2 (negative definite)
+    ("halving", {X: X / 2}, X**2, "proven", "negative definite", True),
+    # Elaydi, Introduction to Difference Equations, sec. 4.5: x+ = y/(1+x^2),
+    # y+ = x/(1+y^2), V = x^2 + y^2: Delta V <= 0, the origin stable
+    ("elaydi", {X: Y / (1 + X**2), Y: X / (1 + Y**2)}, X**2 + Y**2, "proven",
+     "negative semidefinite", None),
+    # a rotation by an angle with cos = 3/5: V conserved, stable, not attracting
+    ("rotation", {X: R(3, 5) * X - R(4, 5) * Y, Y: R(4, 5) * X + R(3, 5) * Y}, X**2 + Y**2,
+     "proven", "identically zero", None),
+    # x+ = 1.1 x grows: Delta V = 0.21 x^2 > 0, refuted
+    ("growth", {X: R(11, 10) * X}, X**2, "refuted", "indefinite", None),
+    # x+ = x + 1: the origin is not a fixed point
+    ("shift", {X: X + 1}, X**2, "refuted", "unknown", None),
+])
+def test_verify_uses_the_one_step_difference(name, update, V, status, verdict, asymptotic):
+    from flatctl.verify import verify_lyapunov
+    states = [s for s in (X, Y) if s in update]
+    sys = fc.System.discrete(name, states, [], update)
+    res = verify_lyapunov(sys, V)
+    assert res.status == status and res.verdict.value == verdict
+    assert res.asymptotically_stable is asymptotic
+    delta = V.xreplace(update) - V
+    assert sp.simplify(res.vdot_raw - delta) == 0          # Delta V, not a derivative
+
+
+def test_verify_a_discrete_lyapunov_equation_against_python_control():
+    import control
+    from flatctl.verify import verify_lyapunov
+    A = sp.Matrix([[R(1, 2), R(1, 5)], [R(-1, 10), R(4, 5)]])
+    P = sp.Matrix(2, 2, sp.symbols("p0:4"))
+    P = P.subs(sp.solve(list(A.T * P * A - P + sp.eye(2)), list(P)))
+    assert np.max(np.abs(np.array(P.tolist(), dtype=float)
+                         - control.dlyap(np.array(A.T.tolist(), dtype=float), np.eye(2)))) < 1e-12
+    z = sp.Matrix([X, Y])
+    sys = fc.System.discrete("linear", [X, Y], [], list(A * z))
+    res = verify_lyapunov(sys, sp.expand((z.T * P * z)[0]))
+    assert res.status == "proven" and res.asymptotically_stable is True
+    assert sp.simplify(res.vdot + X**2 + Y**2) == 0          # A'PA - P = -I
+
+
+def test_verify_cli_on_a_discrete_file_keeps_the_keys(tmp_path, capsys):
+    import json
+
+    from flatctl.cli import main
+    path = tmp_path / "halving.toml"
+    path.write_text('name = "halving"\nkind = "discrete"\nstates = ["x"]\ninputs = []\n'
+                    '[dynamics]\nx = "x/2"\n[lyapunov]\nV = "x**2"\n')
+    cont = tmp_path / "decay.toml"
+    cont.write_text('name = "decay"\nstates = ["x"]\ninputs = []\n[dynamics]\nx = "-x"\n'
+                    '[lyapunov]\nV = "x**2"\n')
+    assert main(["verify", str(path), "--json"]) == 0
+    discrete = json.loads(capsys.readouterr().out)
+    assert main(["verify", str(cont), "--json"]) == 0
+    continuous = json.loads(capsys.readouterr().out)
+    assert set(discrete) == set(continuous)
+    assert discrete["vdot"] == "-3*x**2/4" and discrete["verdict"] == "negative definite"
+
+
+def test_declared_sets_and_regions_of_a_discrete_model_stay_honest():
+    from flatctl.verify import estimate_region, verify_lyapunov
+    sys = fc.System.discrete("halving-pos", [X], [], {X: X / 2})
+    res = verify_lyapunov(sys, X**2, domain=[X >= 0])     # x_eq on the set's boundary
+    assert res.status == "unknown" and res.invariant_set_shown is None
+    with pytest.raises(ModelError, match="jump from the component"):
+        estimate_region(sys, X**2)
+
+
+def test_to_control_of_a_discrete_model_is_discrete(dint):
+    import control
+    pc = fc.to_control(dint)
+    assert pc.dt == DT and control.isdtime(pc)
+    assert np.allclose(pc.updfcn(0, [1.0, 2.0], [3.0], {}), [1.2, 2.3])

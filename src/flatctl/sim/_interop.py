@@ -210,7 +210,9 @@ def to_control(sys: System, law=None, params: Mapping[str, float] | None = None,
         given = values if params is None else params
         return fn(x, u, [given[n] for n in names])
 
+    # a discrete model is python-control's discrete system: updfcn gives x[k+1], dt its own
     return control.NonlinearIOSystem(
         updfcn, None, inputs=[s.name for s in inputs], outputs=list(sys.state_names),
         states=list(sys.state_names), params=dict(values),
-        name=name or (sys.name if label is None else f"{sys.name}-{label}"))
+        name=name or (sys.name if label is None else f"{sys.name}-{label}"),
+        **({"dt": sys.dt} if sys.is_discrete else {}))

@@ -25,7 +25,8 @@ from ._piece_rules import PIECES, on_piece, piece_domain, splits
 from ._zero_sets import Node, ZeroSet
 
 __all__ = ["check_family", "check_identity", "check_lasalle", "check_quadratic",
-           "check_term_split", "check_zero_set", "exact_zero", "time_derivative"]
+           "change_along", "check_term_split", "check_zero_set", "exact_zero",
+           "one_step_change", "time_derivative"]
 
 _ODD_ZERO = (sp.tanh, sp.atan, sp.sinh, sp.asinh, sp.erf, sp.sign)
 _SIMPLIFY_OPS = 600  # larger expressions are not handed to sympy.simplify (time)
@@ -66,6 +67,19 @@ def _rational_polynomial(e: sp.Expr) -> bool:
 def time_derivative(V: sp.Expr, states: Sequence[sp.Symbol], field: Sequence[sp.Expr]):
     """grad(V) . f, computed here (not by the code that searched)."""
     return sp.Add(*[sp.diff(V, s) * f for s, f in zip(states, field)])
+
+
+def one_step_change(V: sp.Expr, states: Sequence[sp.Symbol], update: Sequence[sp.Expr]):
+    """Delta V = V(f(x)) - V(x) along a discrete model x[k+1] = f(x[k]), computed here."""
+    return V.xreplace(dict(zip(states, update))) - V
+
+
+def change_along(pb) -> sp.Expr:
+    """The problem's V-dot (continuous) or Delta V (discrete), recomputed from V and the
+    closed loop by the checker itself."""
+    if pb.system.is_discrete:
+        return one_step_change(pb.V, pb.states, pb.field_raw)
+    return time_derivative(pb.V, pb.states, pb.field_raw)
 
 
 def check_identity(c: Identity) -> tuple[bool, str]:

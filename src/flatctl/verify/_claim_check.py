@@ -38,6 +38,7 @@ from ._checker import (
     check_term_split,
     check_zero_set,
     exact_zero,
+    change_along,
     time_derivative,
 )
 from ._claim_domain import (
@@ -84,7 +85,7 @@ def check_claim(claim: Claim, pb: Problem) -> Claim:
 def _claimed_expr(claim: Claim, pb: Problem) -> sp.Expr:
     if claim.name == PD:
         return pb.V
-    return time_derivative(pb.V, pb.states, pb.field_raw)   # recomputed here
+    return change_along(pb)   # recomputed here
 
 
 def _check(claim: Claim, pb: Problem) -> tuple[bool, str]:
@@ -127,7 +128,7 @@ def _check(claim: Claim, pb: Problem) -> tuple[bool, str]:
         return _check_local_decrease(claim, cert, pb)
     if isinstance(cert, InvariantFamily):
         ok, why = _field_matches(pb)
-        vdot = time_derivative(pb.V, pb.states, pb.field_raw)
+        vdot = change_along(pb)
         return check_family(cert, vdot, pb.field, pb.states, pb.eq) if ok else (False, why)
     return False, f"unknown certificate {type(cert).__name__}"
 
@@ -135,6 +136,8 @@ def _check(claim: Claim, pb: Problem) -> tuple[bool, str]:
 def _check_identity_claim(claim, cert: Identity, pb) -> tuple[bool, str]:
     if claim.name == "equilibrium":
         values = [value_at(f, pb.eq) for f in pb.field_raw]
+        if pb.system.is_discrete:       # a fixed point: f(x_eq) = x_eq
+            values = [v - pb.eq[s] for v, s in zip(values, pb.states)]
         if claim.holds:
             return all(exact_zero(v) for v in values), "f(x_eq) = 0 exactly"
         return any(_shown_nonzero(v, claim.extra.get("facts", ()), pb) for v in values), \
@@ -223,7 +226,7 @@ def _equations_from(source, pb) -> tuple[tuple | None, str]:
         from ._gram import zero_generators
         return tuple(zero_generators(source.sos)), ""
     if isinstance(source, ByCases):      # V-dot itself, split again by the zero set
-        return (time_derivative(pb.V, pb.states, pb.field_raw),), ""
+        return (change_along(pb),), ""
     return None, "this V-dot certificate does not give its zero set"
 
 

@@ -151,6 +151,12 @@ def estimate_region(sys: System, V, law=None, assumptions=None, *, equilibrium=N
         raise ModelError(f"method must be one of {METHODS}; got {method!r}.")
     start = time.monotonic()
     budget = Budget(timeout)
+    if isinstance(sys, System) and sys.is_discrete:
+        raise ModelError(f"estimate_region of the discrete-time model {sys.name!r}: a map may "
+                         "jump from the component of {V <= c} around x_eq to another one, so "
+                         "the largest c with Delta V < 0 there is not an estimate by itself "
+                         "(not derived). Fix: verify_lyapunov(..., region=Region.sublevel(c)) "
+                         "for local claims, or estimate_roa_sampled (simulated).")
     sys, V, law = _fixed_parameters(sys, V, law, params)
     pb = prepare(sys, V, law, assumptions, equilibrium, Region(), domain, budget)
     if not all(pb.eq[s].is_Rational for s in pb.states):

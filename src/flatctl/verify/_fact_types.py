@@ -148,5 +148,13 @@ def _combine_product(signs) -> Sign:
 
 
 def _same(a: sp.Expr, b: sp.Expr) -> bool:
-    """Exact identity of two expressions (structural, else by expansion)."""
-    return a == b or sp.expand(a - b) == 0
+    """Exact identity of two expressions (structural, else by expansion, else as rational
+    functions over a common denominator: -x^4 (x^2 + 2) / (x^2 + 1)^2 is
+    x^2 / (x^2 + 1)^2 - x^2)."""
+    if a == b:
+        return True
+    d = a - b
+    if sp.expand(d) == 0:
+        return True
+    return (d.has(sp.Pow) and any(e.is_negative for e in (p.exp for p in d.atoms(sp.Pow)))
+            and sp.cancel(sp.together(d)) == 0)

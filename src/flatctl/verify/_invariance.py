@@ -155,6 +155,11 @@ def invariance_claim(pb: Problem) -> Claim | None:
                      "the equilibrium may be outside the declared set")
     if not active:
         return None
+    if pb.system.is_discrete:
+        return Claim(INV, "the declared set is forward invariant near x_eq", None,
+                     note="a discrete-time model: forward invariance of the declared set "
+                     "needs g(f(x)) >= 0 wherever g(x) >= 0, which is not checked (the face "
+                     "argument is for flows)")
     pieces, unknown = [], []
     for g in active:
         solved = solve_face(g, pb.states)

@@ -103,7 +103,8 @@ def _with_kinds(sys: System, kinds: Mapping) -> System:
                                                     {kind_of(s): True})) for s in syms}
     swap = {s: new[s.name] for s in syms}
     return System(sys.name, tuple(swap[s] for s in sys.states), sys.inputs,
-                  tuple(swap[s] for s in sys.parameters), sys.f.xreplace(swap), sys.notes)
+                  tuple(swap[s] for s in sys.parameters), sys.f.xreplace(swap), sys.notes,
+                  kind=sys.kind, dt=sys.dt)
 
 
 def _equilibrium(sys: System, equilibrium) -> dict:
@@ -176,7 +177,7 @@ def prepare(sys: System, V, law, assumptions, equilibrium, region: Region, domai
     field = tuple(budget.run("simplify the closed loop", lambda e: guard_removable(
         _plainer(e)) if sp.count_ops(e) < 400 else guard_removable(e), e,
         default=guard_removable(e)) for e in field_raw)
-    vdot_raw = sys.time_derivative(V, law_c)
+    vdot_raw = sys.change_along(V, law_c)    # Delta V = V(f(x)) - V(x) for a discrete one
     vdot = _simplest(vdot_raw, budget)
     zero = vdot == 0 or budget.run("V-dot identically zero", lambda: sp.simplify(vdot) == 0,
                                    default=False)

@@ -64,16 +64,23 @@ def equilibrium_claims(pb: Problem) -> list[Claim]:
     """x_eq is an equilibrium of the closed loop, and V(x_eq) = 0."""
     at = tuple(pb.eq.items())
     f_eq = [value_at(f, pb.eq) for f in pb.field_raw]
+    discrete = pb.system.is_discrete
+    if discrete:                         # a fixed point of the update: f(x_eq) - x_eq = 0
+        f_eq = [v - pb.eq[s] for v, s in zip(f_eq, pb.states)]
     moving = [(s, v) for s, v in zip(pb.states, f_eq) if not exact_zero(v)]
     # a refutation carries the strict sign facts the checker re-verifies (a number's sign
     # it recomputes itself)
     facts = tuple(f for f in (find_fact(v, pb.domain) for _, v in moving)
                   if f is not None and f.sign.strict)
-    eq_claim = Claim("equilibrium", "f(x_eq, law(x_eq)) = 0", not moving,
-                     Identity(tuple(pb.field_raw), (0,) * len(pb.field_raw), at),
+    lhs = tuple(f - s for f, s in zip(pb.field_raw, pb.states)) if discrete else \
+        tuple(pb.field_raw)
+    eq_claim = Claim("equilibrium", "f(x_eq, law(x_eq)) = x_eq" if discrete else
+                     "f(x_eq, law(x_eq)) = 0", not moving,
+                     Identity(lhs, (0,) * len(pb.field_raw), at),
                      method="exact substitution",
                      note="" if not moving else "the closed loop moves there: " + ", ".join(
-                         f"d{s}/dt = {sp.sstr(v)}" for s, v in moving),
+                         (f"{s}[k+1] - {s}[k] = {sp.sstr(v)}" if discrete else
+                          f"d{s}/dt = {sp.sstr(v)}") for s, v in moving),
                      extra={"facts": facts})
     if moving and not any(_nonzero(v, pb) for _, v in moving):
         eq_claim = dataclasses.replace(eq_claim, holds=None)
@@ -405,6 +412,18 @@ def vdot_definite_claim(pb: Problem, sign: Claim) -> Claim:
 
 def lasalle_claim(pb: Problem, sign: Claim) -> Claim:
     """The largest invariant set in {V-dot = 0}: the equilibrium alone, or not."""
+    if pb.system.is_discrete:
+        local = attempt("Delta V < 0 near the equilibrium", local_decrease, pb,
+                        lambda q: _gram(q, q.vdot, True, margin="auto", deadline=None),
+                        failures=pb.failures)
+        if local is not None:
+            return Claim(LASALLE, "Delta V < 0 near the equilibrium except there", True,
+                         local, method="strict decrease near the equilibrium",
+                         note=f"Delta V < 0 on 0 < |x - x_eq| <= {sp.sstr(local.radius)}")
+        return Claim(LASALLE, "the largest invariant set in {Delta V = 0} is the equilibrium",
+                     None, note="a discrete-time model: the invariant set of its update in "
+                     "{Delta V = 0} is not computed (LaSalle's flow argument is for "
+                     "continuous time); Delta V < 0 away from x_eq decides alone")
     zs = _vdot_zero_set(pb, sign)
     if zs is None:
         return Claim(LASALLE, "the largest invariant set in {V-dot = 0} is the equilibrium",
