@@ -397,6 +397,12 @@ def cmd_simulate(args) -> int:
     if args.noise is not None and not (math.isfinite(args.noise) and args.noise >= 0):
         raise UsageError(f"--noise must be a standard deviation >= 0; got {args.noise}.")
     args.noise = args.noise or 0.0
+    if sys_ is not None and sys_.is_discrete:       # a discrete model steps by its own dt
+        if args.dt is not None and abs(args.dt - sys_.dt) > 1e-12 * sys_.dt:
+            raise UsageError(f"--dt {args.dt:g}: {sys_.name!r} is a discrete-time model with "
+                             f"the sample time dt = {sys_.dt:g} s. Fix: drop --dt (or --dt "
+                             f"{sys_.dt:g}).")
+        args.dt = sys_.dt
     if args.dt is None:
         args.dt = TRACKER_FAMILY_DT if kind in ("lqr", "mpc") else DEFAULT_DT
     if kind == "pose":
@@ -434,7 +440,8 @@ def register(sub) -> None:
                    "trackers the reference's tf)")
     p.add_argument("--dt", type=float, default=None,
                    help=f"sample time, s (default {DEFAULT_DT:g}; --law lqr|mpc "
-                   f"{TRACKER_FAMILY_DT:g}, the step their gains and predictions use)")
+                   f"{TRACKER_FAMILY_DT:g}, the step their gains and predictions use; a "
+                   "discrete-time model: its own dt)")
     p.add_argument("--noise", type=float, default=None,
                    help="standard deviation of the Gaussian noise added to every input "
                    "(default 0: none)")

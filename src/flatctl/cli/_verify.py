@@ -69,12 +69,16 @@ def _report(result, polar=None) -> str:
     if result.law:
         lines.append("Law:")
         lines += [f"  {u} = {e}" for u, e in result.law.items()]
-    lines += [f"V          = {result.V}", f"V-dot raw  = {result.vdot_raw}",
-              f"V-dot      = {result.vdot}",
+    change = "Delta V" if sysj.is_discrete else "V-dot"   # V(f(x)) - V(x) for x[k+1] = f
+    if sysj.is_discrete:
+        lines.append(f"Discrete-time (dt = {sysj.dt:g} s): the claims named V-dot are about "
+                     "Delta V = V(f(x)) - V(x)")
+    lines += [f"V          = {result.V}", f"{change + ' raw':<10} = {result.vdot_raw}",
+              f"{change:<10} = {result.vdot}",
               f"V positive definite: {result.V_positive_definite} ({result.V_reason})",
               "Certificate (every claim re-checked by the independent checker):"]
     lines += [f"  {c}" for c in result.certificate]
-    lines.append(f"Verdict: V-dot is {result.verdict.value}")
+    lines.append(f"Verdict: {change} is {result.verdict.value}")
     if result.counterexample is not None:
         lines.append(f"Counterexample: {result.counterexample.to_json()}")
     if result.lasalle is not None:
