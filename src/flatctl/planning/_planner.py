@@ -215,9 +215,12 @@ class Planner:
         sys, N = pb.system, pb.N
         n, m, npar = sys.nstates, sys.ninputs, len(sys.parameters)
         self.layout = lay = Layout(n, m, N, pb.tf is None)
-        w = ca.SX.sym("w", lay.size)
+        # MX with the interval maps kept as maps: building the NLP and its derivatives
+        # costs about the same for any N (the cold solves run on this graph); the warm
+        # re-solves use the NLP expanded to SX once (faster iterations, built on first use)
+        w = ca.MX.sym("w", lay.size)
         # parameters: x0, xf, the model's parameters, and which xf entries are given
-        P = ca.SX.sym("p", 3 * n + npar)
+        P = ca.MX.sym("p", 3 * n + npar)
         x0p, xfp, pp, given = P[:n], P[n:2 * n], P[2 * n:2 * n + npar], P[2 * n + npar:]
         X, U, T = lay.unpack(w)
         tf = T if pb.tf is None else pb.tf
@@ -237,14 +240,14 @@ class Planner:
         # a feasibility problem, stored as an explicit 0
         cost = ca.densify(cost)
         self._nlp = {"x": w, "p": P, "f": cost, "g": g}
-        self._check = ca.Function("check", [w, P], [g, cost]).expand()
-        self._solver = self._nlpsol({})
+        self._check = ca.Function("check", [w, P], [g, cost])
+        self._solver = self._nlpsol({}, expand=False)
         self._lbx, self._ubx = self._variable_bounds()
         self._soft = soft_states(pb)
         self._bx = (self._lbx, self._ubx)
 
-    def _nlpsol(self, extra: dict) -> ca.Function:
-        opts: dict[str, Any] = {"expand": True, "print_time": False,
+    def _nlpsol(self, extra: dict, *, expand: bool = True) -> ca.Function:
+        opts: dict[str, Any] = {"expand": expand, "print_time": False,
                 "ipopt": {**_IPOPT, "max_iter": self._max_iter, **extra}}
         return ca.nlpsol("flatctl_ocp", "ipopt", self._nlp, opts)
 

@@ -88,7 +88,7 @@ def _terminal_function(sys, exprs) -> ca.Function:
 
 
 def _time_arg(group: list, value):
-    return value if group else ca.SX(0, 1)
+    return value if group else ca.DM(0, 1)
 
 
 def _interval_values(sys, exprs, X, U, p, mids, h, N):

@@ -83,9 +83,10 @@ class Layout:
         """(X, U, tf-or-None) from a decision vector (numpy or CasADi)."""
         n, m, N = self.nstates, self.ninputs, self.N
         nx = n * (N + 1)
-        X = ca.reshape(w[:nx], n, N + 1) if isinstance(w, ca.SX) else \
+        symbolic = isinstance(w, (ca.SX, ca.MX))
+        X = ca.reshape(w[:nx], n, N + 1) if symbolic else \
             np.reshape(np.asarray(w, float)[:nx], (n, N + 1), order="F")
-        U = ca.reshape(w[nx:nx + m * N], m, N) if isinstance(w, ca.SX) else \
+        U = ca.reshape(w[nx:nx + m * N], m, N) if symbolic else \
             np.reshape(np.asarray(w, float)[nx:nx + m * N], (m, N), order="F")
         return X, U, (w[-1] if self.free_tf else None)
 
