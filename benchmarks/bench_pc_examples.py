@@ -93,7 +93,7 @@ def judge(pb: Problem, pieces, planned_final) -> dict:
     """Re-integrate input pieces [(t0, t1, u(t) callable)] from x0 and score them."""
     s, cost, worst = pb.x0.astype(float), 0.0, 0.0
     for t0, t1, u in pieces:
-        sol = solve_ivp(lambda t, z: rhs(t, z, u(t)), (t0, t1), s, method="DOP853",
+        sol = solve_ivp(lambda t, z, u=u: rhs(t, z, u(t)), (t0, t1), s, method="DOP853",
                         rtol=1e-13, atol=1e-12, dense_output=True)
         tt = np.linspace(t0, t1, 2001)
         X, U = sol.sol(tt), np.array([u(t) for t in tt]).T
@@ -181,20 +181,9 @@ def solve_pc_flat(pb: Problem, approach: int):
     import control.flatsys as fs
     import control.optimal as opt
 
-    def forward(x, u, params={}):
-        z = [np.zeros(3), np.zeros(3)]
-        z[0][0], z[1][0] = x[0], x[1]
-        z[0][1], z[1][1] = u[0] * np.cos(x[2]), u[0] * np.sin(x[2])
-        thdot = (u[0] / WHEELBASE) * np.tan(u[1])
-        z[0][2], z[1][2] = -u[0] * thdot * np.sin(x[2]), u[0] * thdot * np.cos(x[2])
-        return z
-
-    def reverse(z, params={}):
-        th = np.arctan2(z[1][1], z[0][1])
-        v = z[0][1] * np.cos(th) + z[1][1] * np.sin(th)
-        thdot_v = z[1][2] * np.cos(th) - z[0][2] * np.sin(th)
-        return np.array([z[0][0], z[1][0], th]), np.array([v, np.arctan2(thdot_v,
-                                                                            v ** 2 / WHEELBASE)])
+    fwd, rev = _hand_written_maps()
+    forward = lambda s, u, params=None: fwd(s, u)
+    reverse = lambda z, params=None: rev(z)
 
     veh = fs.FlatSystem(forward, reverse, lambda t, x, u, p: np.array(rhs(t, x, u)),
                         inputs=("v", "delta"), outputs=("x", "y"), states=("x", "y", "theta"))
@@ -250,12 +239,13 @@ def main() -> int:
     args = ap.parse_args()
     rows, ok = [], True
     for label, approach, kind, pb in problems():
-        traj, t_fc = timed(lambda: solve_flatctl(pb, args.N), args.reps)
+        traj, t_fc = timed(lambda pb=pb: solve_flatctl(pb, args.N), args.reps)
         fc_score = judge(pb, flatctl_pieces(traj), traj.states[:, -1])
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             solver = solve_pc_optimal if kind == "optimal" else solve_pc_flat
-            (t, U, final), t_pc = timed(lambda: solver(pb, approach), args.pc_reps)
+            (t, U, final), t_pc = timed(lambda s=solver, pb=pb, a=approach: s(pb, a),
+                                        args.pc_reps)
         pc_score = judge(pb, pc_pieces(t, U), final)
         row = {"problem": label, "flatctl": {**fc_score, "seconds": t_fc},
                "python-control": {**pc_score, "seconds": t_pc},
@@ -274,10 +264,65 @@ def main() -> int:
               f"{p['seconds']:6.2f} s = {row['speedup']:6.0f}x | "
               + ("all goals met" if all(row["goals"].values()) else
                  "MISSED " + ", ".join(k for k, v in row["goals"].items() if not v)))
+    maps = flat_maps_check()
+    print(f"kincar-flatsys flat maps, derived by flatctl (inputs v, delta as written) vs "
+          f"hand-written: forward/reverse max difference {maps['maps']:.1e} on 300 points; "
+          f"point_to_point (PolyFamily(6)) trajectories max difference {maps['p2p']:.1e}")
+    ok &= maps["maps"] <= 1e-12 and maps["p2p"] <= 1e-9
     if args.json:
         with open(args.json, "x", encoding="utf-8") as fh:
-            json.dump(rows, fh, indent=2)
+            json.dump({"rows": rows, "flat_maps": maps}, fh, indent=2)
     return 0 if ok else 1
+
+
+def flat_maps_check() -> dict:
+    """flatctl's flat maps of the steering-angle car as written (tan(delta) substituted,
+    v extended) against kincar-flatsys.py's hand-written ones, and python-control's
+    point_to_point on both."""
+    import control.flatsys as fs
+    x, y, th, v, d = sp.symbols("x y theta v delta", real=True)
+    b = sp.Symbol("b", positive=True)
+    car_as_written = fc.System.create("kincar", [x, y, th], [v, d], {
+        x: v * sp.cos(th), y: v * sp.sin(th), th: v / b * sp.tan(d)}, parameters=[b],
+        positive=["b"])
+    derived = fc.flatness(car_as_written, ["x", "y"]).to_control(params={"b": WHEELBASE})
+    fwd, rev = _hand_written_maps()
+    rng, worst = np.random.default_rng(3), 0.0
+    for _ in range(300):
+        s = rng.uniform(-5, 5, 3)
+        u = np.array([rng.uniform(0.3, 15.0), rng.uniform(-1.3, 1.3)])
+        for a, c in zip(derived.forward(s, u), fwd(s, u)):
+            worst = max(worst, float(np.max(np.abs(a - c) / (1 + np.abs(c)))))
+        z = fwd(s, u)
+        for a, c in zip(derived.reverse(z), rev(z)):
+            worst = max(worst, float(np.max(np.abs(a - c))))
+    hand = fs.FlatSystem(lambda s, u, params=None: fwd(s, u), lambda z, params=None: rev(z),
+                         derived.updfcn, inputs=2, outputs=2, states=3)
+    t = np.linspace(0, 4, 201)
+    ends = ([0.0, -2.0, 0.0], [10.0, 0.0], [40.0, 2.0, 0.0], [10.0, 0.0])
+    a = fs.point_to_point(derived, 4.0, *ends, basis=fs.PolyFamily(6)).eval(t)
+    c = fs.point_to_point(hand, 4.0, *ends, basis=fs.PolyFamily(6)).eval(t)
+    return {"maps": worst, "p2p": float(max(np.max(np.abs(a[0] - c[0])),
+                                           np.max(np.abs(a[1] - c[1]))))}
+
+
+def _hand_written_maps():
+    """vehicle_flat_forward / vehicle_flat_reverse of kincar-flatsys.py (b = 3)."""
+    def forward(s, u):
+        z = [np.zeros(3), np.zeros(3)]
+        z[0][0], z[1][0] = s[0], s[1]
+        z[0][1], z[1][1] = u[0] * np.cos(s[2]), u[0] * np.sin(s[2])
+        thdot = (u[0] / WHEELBASE) * np.tan(u[1])
+        z[0][2], z[1][2] = -u[0] * thdot * np.sin(s[2]), u[0] * thdot * np.cos(s[2])
+        return z
+
+    def reverse(z):
+        th = np.arctan2(z[1][1], z[0][1])
+        v = z[0][1] * np.cos(th) + z[1][1] * np.sin(th)
+        thdot_v = z[1][2] * np.cos(th) - z[0][2] * np.sin(th)
+        return np.array([z[0][0], z[1][0], th]), np.array([v, np.arctan2(thdot_v,
+                                                                            v ** 2 / WHEELBASE)])
+    return forward, reverse
 
 
 if __name__ == "__main__":
