@@ -98,12 +98,15 @@ def test_mpc_refuses_a_bad_terminal_weight(course, terminal):
 def test_an_mpc_run_that_used_its_fallback_warns(course):
     # three interior-point iterations cannot solve the first QPs from an offset start
     sys_, traj = course
-    mpc = fc.mpc_tracker(sys_, traj, Q, R, N=20, dt=0.1, bounds=BOUNDS, iterations=3)
+    mpc = fc.mpc_tracker(sys_, traj, Q, R, N=20, dt=0.1, bounds=BOUNDS, iterations=3,
+                         max_iterations=3)
     x0 = traj.states[:, 0] + [0.5, -0.5, 0.0, 0.3]
-    with pytest.warns(RuntimeWarning, match=r"QPs of the MPC were not solved") as record:
+    with pytest.warns(fc.errors.ControllerFallbackWarning, match=r"fell back on") as record:
         res = simulate(sys_, mpc, x0, tf=3.0, dt=0.1, reference=traj)
     fails = int(res.memory[-2, -1])
-    assert fails >= 1 and f"{fails} of 30 QPs" in str(record[0].message)
+    assert fails >= 1 and res.fallbacks == fails
+    assert f"fell back on {fails} of 30 steps" in str(record[0].message)
+    assert issubclass(fc.errors.ControllerFallbackWarning, RuntimeWarning)
     # a run whose every QP is solved says nothing
     with warnings.catch_warnings():
         warnings.simplefilter("error", RuntimeWarning)

@@ -21,7 +21,7 @@ from flatctl.codegen import generate_c, verify_c
 from flatctl.codegen import find_compiler
 from flatctl.trackers import lqr_tracker, mpc_tracker, tv_lqr_gains
 from flatctl.trackers.lqr import riccati_gains
-from flatctl.trackers.mpc import EXIT_MU, MU_TOL, RES_TOL
+from flatctl.trackers.mpc import EXIT_MU, MU_TOL, POLISH_ROUNDS, RES_TOL, STAT_TOL
 from flatctl.errors import InputError, ModelError
 from flatctl.planning import plan
 from flatctl.sim import compare_trackers, simulate
@@ -194,22 +194,41 @@ def test_rti_iterated_converges_to_the_sqp_solution(eu, course):
     assert worst < 1e-3
 
 
+def _polish(S, z, ll, lu, d, rounds, act=None):
+    """Polish rounds of the step (from the iterate's active set, or on from a hint)."""
+    first, act = (1.0, np.zeros(S.sizes["na"])) if act is None else (0.0, act)
+    for _ in range(rounds):
+        zp, llp, lup, ok, act = S.polish(z, ll, lu, d, act, first)
+        first = 0.0
+        if float(ok):
+            return (zp, llp, lup), True, act
+    return (z, ll, lu), False, act
+
+
 def _qp_iterations(mpc, x, row, m):
     """(u, m_next, iterations run, residual after the first) of one RTI step, from the
-    solver's pieces: the loop of MPCSolver.step_function, in Python."""
+    solver's pieces: the loop rule of flatctl._c.IterativeStep, in Python."""
     S, n = mpc.solver, mpc.solver.sizes
     nz, nl, nh = n["nz"], n["nl"], n["nh"]
     z, ll, lu = m[:nz], m[nz:nz + nl], m[nz + nl:nz + nl + nh]
     d = S.linearize(z, x, row)
     z, ll, lu = S.start(z, ll, lu)
-    for k in range(1, S.iterations + 1):
-        z, ll, lu, mu, res = S.iteration(z, ll, lu, d)
-        if k == 1:
-            first = float(res)
-        if float(mu) <= EXIT_MU and float(res) <= RES_TOL:
-            break
-    ok = float(mu) <= MU_TOL and float(res) <= RES_TOL
-    u, m_next = S.finish(z, ll, lu, m, float(ok))
+    mu = res = stat = np.inf
+    for k in range(S.cap + 1):
+        if k > 0:     # after every iteration a polish round; all of them after the last
+            last = k == S.cap or (res <= RES_TOL and stat <= STAT_TOL and (
+                mu <= EXIT_MU or (k >= S.iterations and mu <= MU_TOL)))
+            polished, ok, act = _polish(S, z, ll, lu, d, 1)
+            if not ok and last:
+                polished, ok, act = _polish(S, z, ll, lu, d, POLISH_ROUNDS - 1, act)
+            if ok or last:
+                break
+        z, ll, lu, mu, res, stat = S.iteration(z, ll, lu, d)
+        mu, res, stat = float(mu), float(res), float(stat)
+        if k == 0:
+            first = res
+    solved = mu <= MU_TOL and res <= RES_TOL and stat <= STAT_TOL
+    u, m_next = S.finish(*polished, m, float(ok or solved), float(res <= RES_TOL))
     return np.asarray(u).ravel(), np.asarray(m_next).ravel(), k, first
 
 
@@ -236,13 +255,15 @@ def test_the_early_exit_stops_solved_qps_and_equals_the_fixed_count(eu, course):
         m = m_next
         x = np.asarray(step(x, u + noise[k], [], DT)).ravel()
     assert early.counters["fails"] == 0 and fixed.counters["fails"] == 0
-    # solved QPs: stopping at mu <= 1e-7 instead of running all 10 (mu ~ 1e-8) moves a
-    # weakly active input by ~mu / multiplier (8e-5 here): well within the issue's 1e-3
-    # between RTI and converged SQP, and three orders below the input noise (0.45)
-    assert 0.0 < worst < 1e-3
-    # warm-started, a QP is solved in a few iterations (3 at most steps here), and the
-    # first one takes the full step that ends the warm start's dynamics residual
+    # solved QPs: stopping at mu <= 1e-7 instead of running all 10 (mu ~ 1e-8) left a
+    # weakly active input ~mu / multiplier off (8e-5 before the polish); both are now
+    # polished onto the same active set, so they agree to rounding
+    assert worst < 1e-9
+    # warm-started, a QP is solved in a few iterations (its polish verifies after the
+    # first at most steps here), and the first one takes the full step that ends the
+    # warm start's dynamics residual
     assert np.median(counts) <= 4 and max(counts) < 10
+    assert np.median(counts) == 1
     assert np.mean(np.array(firsts) <= RES_TOL) > 0.9
 
 
@@ -264,21 +285,31 @@ def test_bounds_hold_under_noise_and_tracking_matches_the_issue(eu, course):
     assert seed1["mpc"] <= 0.045 and seed1["tv-lqr"] <= 0.042
     assert seed1["flatness"] > seed1["tv-lqr"] and seed1["open loop"] > 1.0
     U = cmp.runs["mpc"].inputs
-    assert np.all(np.abs(U[0]) < 0.5) and np.all(np.abs(U[1]) < 1.0)  # strictly inside
+    # inside the bounds, and on them where they are active (the polish lands there)
+    assert np.all(np.abs(U[0]) <= 0.5) and np.all(np.abs(U[1]) <= 1.0)
+    assert np.any(np.abs(U[1]) == 1.0)
     fig = fc.plot_comparison(cmp)
     assert len(fig.axes) == 4 and fig._repr_png_()[:4] == b"\x89PNG"
 
 
-def test_an_infeasible_qp_gives_the_documented_fallback(eu, course):
+def test_an_unsolved_qp_gives_the_documented_fallback(eu, course):
+    # one interior-point iteration in all (max_iterations=1): the QP is not solved
     mpc = mpc_tracker(eu, course, Q, R, N=10, dt=DT, bounds={**BOUNDS, "v": (-0.5, 0.5)},
-                      backend="vm")
+                      backend="vm", iterations=1, max_iterations=1)
     row = mpc.reference_rows(None, [0.0, DT])[0]
     m0 = mpc.initial_memory(row)
-    x = row[:4] + np.array([0.0, 0.0, 0.5, 0.0])    # v = 1: x_1 cannot reach v <= 0.5
+    x = row[:4] + np.array([0.0, 0.0, 0.5, 0.0])    # v = 1, 0.5 outside its bound
     mpc.reset(m0)
     u = mpc.step(x, row, DT)
     assert mpc.counters == {"status": 1, "fails": 1, "clips": 0}
-    assert np.array_equal(u, np.clip(m0[:2], [-0.5, -1.0], [0.5, 1.0]))   # previous plan
+    # the step was cut short of the dynamics: the previous plan's input
+    assert np.array_equal(u, np.clip(m0[:2], [-0.5, -1.0], [0.5, 1.0]))
+    # with the default iterations the same start is solved: the state bound is soft
+    solved = mpc_tracker(eu, course, Q, R, N=10, dt=DT, bounds={**BOUNDS, "v": (-0.5, 0.5)},
+                         backend="vm")
+    solved.reset(m0)
+    solved.step(x, row, DT)
+    assert solved.counters == {"status": 0, "fails": 0, "clips": 0}
 
 
 def test_mpc_refuses_what_it_cannot_do(eu, course):
@@ -457,19 +488,22 @@ def test_the_cli_mpc_takes_state_bounds_and_reports_its_fallbacks(tmp_path, caps
     out = capsys.readouterr().out
     assert "constraints {'ax': (-1.0, 1.0), 'ay': (-1.0, 1.0), 'vx': (-1.0, 1.0), " \
            "'vy': (-1.0, 1.0)} (inputs and states" in out
-    # a swing-up whose torque bound binds, with noise larger than the bound: QPs fail,
-    # and the CLI says so in its own words, and in --json
+    # a swing-up whose torque bound binds, with noise larger than the bound and three
+    # interior-point iterations in all per QP: QPs fail, and the CLI says so in its own
+    # words, and in --json
     pend = tmp_path / "tpend.toml"
     pend.write_text(TPEND)
     assert main(["simulate", str(pend), "--law", "mpc", "--noise", "3", "--seed", "3",
-                 "--json"]) == 0
+                 "--iterations", "3", "--max-iterations", "3", "--json"]) == 1
     done = capsys.readouterr()
-    doc = json.loads(done.out)
+    doc = json.loads(done.out)   # exit 1: the controller failed on some steps
     assert doc["qp_fails"] > 0 and doc["clips"] == 0
-    line = next(t for t in done.err.splitlines() if "QPs of the MPC" in t)
+    assert doc["fallbacks"] == doc["qp_fails"] and doc["first_fallback_time"] > 0
+    line = next(t for t in done.err.splitlines() if "fell back on" in t)
     assert line.startswith("flatctl simulate: warning: ") and line.endswith(
-        "Fix: a longer --horizon, a start nearer the reference, less --noise or looser "
-        "bounds.") and f"{doc['qp_fails']} of " in line
+        "Fix: more --iterations, a longer --horizon, a start nearer the reference, less "
+        "--noise or looser bounds (exit 1: the controller failed on some steps).")
+    assert f"fell back on {doc['fallbacks']} of 100 steps" in line
 
 
 def test_flatctl_codegen_builds_the_mpc_for_its_dt(tmp_path, capsys):

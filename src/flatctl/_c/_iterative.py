@@ -2,22 +2,41 @@
 
 A step of this kind maps ``(x, r, m, dt) -> (u, m_next)`` where the carried memory ``m``
 holds a warm-start iterate (the primal ``z`` and, when the problem has bounds, the
-multipliers ``ll``, ``lu``) followed by counters. It is made of four SX functions:
+multipliers ``ll``, ``lu``) followed by counters. It is made of these SX functions:
 
 - ``linearize(z_bar, x, r) -> d``: the data of one subproblem at the warm start;
 - ``start(z, ll, lu) -> (z, ll, lu)``: an interior starting point;
-- ``iteration(z, ll, lu, d) -> (z, ll, lu, mu, res)``: one iteration, returning the
-  iterate's complementarity ``mu`` and largest residual ``res``;
-- ``finish(z, ll, lu, m, ok) -> (u, m_next)``: the command and the next memory, given
-  whether the subproblem was solved.
+- ``iteration(z, ll, lu, d) -> (z, ll, lu, mu, res, stat)``: one iteration, returning the
+  iterate's complementarity ``mu``, its largest primal residual ``res`` and its largest
+  dual (stationarity) residual ``stat``;
+- ``polish(z, ll, lu, d, act, first) -> (z, ll, lu, ok, act_next)`` (optional): one
+  round of a refinement of the last iterate, ``ok`` 1 when the refined point verified as
+  a solution (else the iterate comes back unchanged); ``act`` (``na`` numbers) is a hint
+  from the round before, ignored when ``first`` is 1, ``act_next`` the hint for the next
+  round -- at most ``polish_rounds`` rounds, each only when the one before failed;
+- ``finish(z, ll, lu, m, ok, feasible) -> (u, m_next)``: the command and the next memory,
+  given whether the subproblem was solved and, if not, whether its last iterate is
+  primal feasible.
 
 :class:`IterativeStep` writes them as static C functions (``NAME_linearize``,
-``NAME_start``, ``NAME_ipm``, ``NAME_finish``) and the loop that composes them: ``outer``
-times linearize, start, then at most ``iterations`` iterations, breaking out once
-``mu <= exit_mu`` and ``res <= res_tol`` when the step has an exit (else it runs them
-all: a fixed cost). The native MPC step of :mod:`flatctl.trackers` and the user's C of
-:mod:`flatctl.codegen` are both written from it, so they run the same loop. Nothing here
-knows what the pieces solve.
+``NAME_start``, ``NAME_ipm``, ``NAME_polish``, ``NAME_finish``) and the loop that composes
+them, the **loop rule** (:meth:`IterativeStep.loop`): ``outer`` times linearize, start,
+one iteration, then
+
+- with an exit: after every iteration one polish round, the subproblem ending once a
+  round verifies; the iterations end after the first iterate with ``mu <= exit_mu``,
+  ``res <= res_tol`` and ``stat <= stat_tol``, or, once ``iterations`` have run, after
+  the first *solved* one (``mu <= mu_tol``, same residuals), or at ``max_iterations`` --
+  and after that last iterate the polish has all its ``polish_rounds``;
+- without an exit: exactly ``iterations`` iterations, then every polish round (a round
+  after one that verified repeats it exactly): a fixed cost.
+
+The step is solved when the last subproblem's polish verified or its iterate is solved,
+finite either way; if not, ``finish`` learns whether the iterate is primal feasible
+(``res <= res_tol``). The native MPC step of :mod:`flatctl.trackers` and the user's C of
+:mod:`flatctl.codegen` are both written from it, and :meth:`IterativeStep.function`
+composes the same rule in MX (CasADi conditionals for the branches): the MPC's Python
+step. Nothing here knows what the pieces solve.
 """
 
 from __future__ import annotations
@@ -50,7 +69,10 @@ class IterativeStep:
 
     ``sizes`` has ``nx``, ``nu``, ``nr``, ``nm`` (the step's vectors), ``nz``, ``nl``,
     ``nh`` (the iterate: primal, lower and upper multipliers; 0 when absent) and ``nd``
-    (the data of a subproblem). ``exit_mu`` None: always ``iterations`` iterations.
+    (the data of a subproblem), and ``na`` with a polish (its hint). ``exit_mu`` None:
+    always ``iterations`` iterations; else
+    at most ``max_iterations`` (at least ``iterations``). ``error_input``: the command of
+    a step refused for its inputs (inside the bounds; empty: zeros).
     """
 
     linearize: ca.Function
@@ -63,6 +85,17 @@ class IterativeStep:
     exit_mu: float | None
     mu_tol: float
     res_tol: float
+    polish: ca.Function | None = None
+    polish_rounds: int = 1
+    max_iterations: int = 0
+    stat_tol: float = float("inf")
+    error_input: tuple[float, ...] = ()
+
+    @property
+    def cap(self) -> int:
+        """The most iterations a subproblem runs."""
+        return self.iterations if self.exit_mu is None else max(self.iterations,
+                                                                self.max_iterations)
 
     # ------------------------------------------------------------ pieces
     def pieces(self, name: str, prec: Precision) -> list[str]:
@@ -100,9 +133,14 @@ class IterativeStep:
             emit(self.start, "start", [("z", nz), ("ll", nl), ("lu", nh)],
                  [("zo", nz), ("llo", nl), ("luo", nh)]),
             emit(self.iteration, "ipm", [("z", nz), ("ll", nl), ("lu", nh), ("d", nd)],
-                 [("zo", nz), ("llo", nl), ("luo", nh), ("mu", 1), ("res", 1)]),
+                 [("zo", nz), ("llo", nl), ("luo", nh), ("mu", 1), ("res", 1), ("stat", 1)]),
+            *([] if self.polish is None else [
+                emit(self.polish, "polish", [("z", nz), ("ll", nl), ("lu", nh), ("d", nd),
+                                             ("act", n.get("na", 0)), ("first", -1)],
+                     [("zo", nz), ("llo", nl), ("luo", nh), ("ok", 1),
+                      ("acto", n.get("na", 0))])]),
             emit(self.finish, "finish", [("z", nz), ("ll", nl), ("lu", nh),
-                                         ("m", n["nm"]), ("ok", -1)],
+                                         ("m", n["nm"]), ("ok", -1), ("feasible", -1)],
                  [("u", n["nu"]), ("mn", n["nm"])], checks=True),
         ]
 
@@ -115,11 +153,12 @@ class IterativeStep:
                                                                  ("lu", n["nh"])) if size)
 
     def iterate_arrays(self) -> str:
-        """``z[2][NZ], ll[2][NL], lu[2][NH]``: the two iterates (those arrays the problem
-        has), to declare in the step's precision."""
+        """``z[2][NZ], ll[2][NL], lu[2][NH]`` (and the polish's ``act[2][NA]``): the two
+        iterates (those arrays the problem has), to declare in the step's precision."""
         n = self.sizes
         return ", ".join(f"{label}[2][{n[key]}]" for label, key in
-                         (("z", "nz"), ("ll", "nl"), ("lu", "nh")) if n[key])
+                         (("z", "nz"), ("ll", "nl"), ("lu", "nh"), ("act", "na"))
+                         if n.get(key, 0) and (key != "na" or self.polish is not None))
 
     def load_iterate(self, memory: str, indent: str) -> list[str]:
         """The C lines copying the carried iterate from ``memory`` into the first one."""
@@ -129,30 +168,196 @@ class IterativeStep:
                 for label, start, size in (("z", 0, nz), ("ll", nz, nl),
                                            ("lu", nz + nl, n["nh"])) if size]
 
-    def loop(self, name: str, indent: str = "    ") -> list[str]:
-        """The C lines of one step's subproblems (see the module).
+    def exit_test(self, up: str) -> str:
+        """The C test that ends the iterations of a subproblem early (after ``k``)."""
+        solved = (f" || (k >= {self.iterations} && mu[0] <= {up}_MU_TOL)"
+                  if self.cap > self.iterations else "")
+        return (f"res[0] <= {up}_RES_TOL && stat[0] <= {up}_STAT_TOL && (mu[0] <= "
+                f"{up}_EXIT_MU{solved})")
 
-        Uses the caller's ``z[2][NZ], ll[2][NL], lu[2][NH], d[ND], mu[1], res[1]``,
-        ``int o, k, cur`` (``cur`` indexes the current iterate), ``x`` and ``ref``.
+    def locals(self, t: str) -> list[str]:
+        """The declarations :meth:`loop` and :meth:`verdict` use (scalars in type ``t``;
+        the iterate arrays come from :meth:`iterate_arrays`)."""
+        rounds = ("" if self.polish is None else
+                  "r, fin, " if self.exit_mu is not None else "r, ")
+        return [f"{t} d[{self.sizes['nd']}], mu[1] = {{0.0}}, res[1] = {{0.0}}, "
+                "stat[1] = {0.0}, pol[1] = {0.0};",
+                f"int o, k, {rounds}cur = 0, solved, feasible, finite, ok;"]
+
+    def loop(self, name: str, indent: str = "    ") -> list[str]:
+        """The C lines of one step's subproblems: the loop rule (see the module).
+
+        Per subproblem: linearize, start, one iteration, then after every iteration k
+        (with an exit; without, only after the last): a polish round -- its rounds up to
+        ``polish_rounds`` when this is the last iteration (k = the cap, or the exit test
+        holds) -- breaking out once one verifies; else the next iteration. Uses the
+        caller's :meth:`iterate_arrays` and :meth:`locals`, ``x`` and ``ref``.
         """
         up = name.upper()
         cur, nxt = self.multipliers("cur"), self.multipliers("1 - cur")
-        exit_test = ([f"    if (k > 0 && mu[0] <= {up}_EXIT_MU && res[0] <= {up}_RES_TOL) "
-                      "break;"] if self.exit_mu is not None else [])
+        early = self.exit_mu is not None
+        body = [f"    (void){name}_ipm(z[cur]{cur}, d, z[1 - cur]{nxt}, mu, res, stat);",
+                "    cur = 1 - cur;"]
+        if self.polish is None:
+            lines = [f"  for (k = 0; k < {self.cap}; ++k) {{",
+                     *([f"    if (k > 0 && {self.exit_test(up)}) break;"] if early else []),
+                     *body, "  }"]
+        else:
+            na = self.sizes.get("na", 0)
+            hint = (lambda i: f", act[{i}]") if na else (lambda i: "")
+            clear = ["memset(act[0], 0, sizeof act[0]);"] if na else []
+            polish = (f"(void){name}_polish(z[cur]{cur}, d{hint('r % 2')}, r == 0 ? 1.0 : "
+                      f"0.0, z[1 - cur]{nxt}, pol{hint('1 - r % 2')});")
+            if early:
+                lines = ["  pol[0] = 0.0;", f"  for (k = 0; k <= {self.cap}; ++k) {{",
+                         "    if (k > 0) {",
+                         f"      fin = k == {self.cap} || ({self.exit_test(up)});",
+                         *(f"      {v}" for v in clear),
+                         f"      for (r = 0; r < (fin ? {self.polish_rounds} : 1); ++r) {{",
+                         f"        {polish}", "        if (pol[0] != 0.0) break;", "      }",
+                         "      if (pol[0] != 0.0) {", "        cur = 1 - cur;",
+                         "        break;", "      }", "      if (fin) break;", "    }", *body,
+                         "  }"]
+            else:   # a fixed cost: every iteration and every round (a round after the
+                # one that verified repeats it exactly: its set is that round's)
+                lines = [f"  for (k = 0; k < {self.cap}; ++k) {{", *body, "  }",
+                         *(f"  {v}" for v in clear),
+                         f"  for (r = 0; r < {self.polish_rounds}; ++r) {polish}",
+                         "  if (pol[0] != 0.0) cur = 1 - cur;"]
         lines = [f"for (o = 0; o < {self.outer}; ++o) {{",
                  f"  (void){name}_linearize(z[cur], x, ref, d);",
                  f"  (void){name}_start(z[cur]{cur}, z[1 - cur]{nxt});",
-                 "  cur = 1 - cur;",
-                 f"  for (k = 0; k < {self.iterations}; ++k) {{",
-                 *exit_test,
-                 f"    (void){name}_ipm(z[cur]{cur}, d, z[1 - cur]{nxt}, mu, res);",
-                 "    cur = 1 - cur;", "  }", "}"]
+                 "  cur = 1 - cur;", *lines, "}"]
         return [indent + line for line in lines]
 
-    def defines(self, name: str) -> str:
-        """``#define NAME_MU_TOL``, ``NAME_RES_TOL`` (and ``NAME_EXIT_MU``) lines."""
+    def verdict(self, name: str, indent: str, finite: list[str],
+                good: Callable[[str], str] | None = None) -> list[str]:
+        """The C lines after :meth:`loop`: ``ok`` (the last subproblem's polish verified,
+        or its iterate is solved: mu <= mu_tol, res <= res_tol, stat <= stat_tol) and
+        ``feasible`` (res <= res_tol), both for a finite iterate.
+
+        ``finite`` are the lines that set ``finite`` for ``z[cur]``, ``ll[cur]``,
+        ``lu[cur]``; ``good(v)`` a C test that the scalar v is finite (under -ffast-math,
+        where a NaN may compare true), if any.
+        """
         up = name.upper()
-        text = f"#define {up}_MU_TOL {self.mu_tol!r}\n#define {up}_RES_TOL {self.res_tol!r}\n"
+        g = (lambda v: f"{good(v)} && ") if good is not None else (lambda v: "")
+        lines = [f"solved = {g('mu[0]')}mu[0] <= {up}_MU_TOL && {g('res[0]')}res[0] <= "
+                 f"{up}_RES_TOL && {g('stat[0]')}stat[0] <= {up}_STAT_TOL;",
+                 f"feasible = {g('res[0]')}res[0] <= {up}_RES_TOL;", *finite,
+                 "ok = finite && (pol[0] != 0.0 || solved);", "feasible = finite && feasible;"]
+        return [indent + line for line in lines]
+
+    # ------------------------------------------------------------ the same rule in MX
+    def _mx_exit(self, k: int, mu, res, stat):
+        """:meth:`exit_test` as an MX expression."""
+        residuals = ca.logic_and(res <= self.res_tol, stat <= self.stat_tol)
+        tight = mu <= self.exit_mu
+        if self.cap > self.iterations and k >= self.iterations:
+            tight = ca.logic_or(tight, mu <= self.mu_tol)
+        return ca.logic_and(residuals, tight)
+
+    def _mx_rounds(self, z, ll, lu, ok, act, d):
+        """The polish's rounds after the first, each only when the one before failed (with
+        a fixed count, every round: one after a verified round repeats it exactly)."""
+        n = self.sizes
+        zs, lls, lus = (ca.MX.sym(v, n[key]) for v, key in (("z", "nz"), ("ll", "nl"),
+                                                             ("lu", "nh")))
+        oks, acts, ds = ca.MX.sym("ok"), ca.MX.sym("act", n.get("na", 0)), \
+            ca.MX.sym("d", n["nd"])
+        args = [oks, zs, lls, lus, acts, ds]
+        assert self.polish is not None
+        z1, ll1, lu1, ok1, act1 = self.polish(zs, lls, lus, ds, acts, 0)
+        run = ca.Function("flatctl_polish_round", args, [z1, ll1, lu1, ok1, act1])
+        keep = ca.Function("flatctl_polish_kept", args, [zs, lls, lus, oks, acts])
+        guarded = ca.Function.conditional("flatctl_polish_rounds", [run], keep)
+        z0, ll0, lu0 = z, ll, lu
+        for _ in range(self.polish_rounds - 1):         # ok = 0: the next round
+            if self.exit_mu is None:
+                zn, lln, lun, ok, act = self.polish(z0, ll0, lu0, d, act, 0)
+                z, ll, lu = zn, lln, lun
+            else:
+                z, ll, lu, ok, act = guarded(ok, ok, z, ll, lu, act, d)
+        return z, ll, lu, ok
+
+    def _mx_body(self, k: int) -> ca.Function:
+        """What the loop does after iteration k, as an MX function of its state
+        ``(stop, z, ll, lu, mu, res, stat, pol, stop, d) -> (z, ll, lu, mu, res, stat,
+        pol, stop)``: nothing once ``stop`` is 1; else the polish round(s) and, unless
+        they end the subproblem, the next iteration (CasADi conditionals: branches)."""
+        n = self.sizes
+        z, ll, lu = (ca.MX.sym(v, n[key]) for v, key in (("z", "nz"), ("ll", "nl"),
+                                                          ("lu", "nh")))
+        mu, res, stat, pol, stop = (ca.MX.sym(v) for v in ("mu", "res", "stat", "pol", "stop"))
+        d = ca.MX.sym("d", n["nd"])
+        state = [z, ll, lu, mu, res, stat, pol, stop]
+        early = self.exit_mu is not None
+        iterate = [*self.iteration(z, ll, lu, d), ca.MX(0), ca.MX(0)]
+        stopped = [z, ll, lu, mu, res, stat, pol, ca.MX(1)]
+        if self.polish is None:
+            body = [ca.if_else(self._mx_exit(k, mu, res, stat), a, b)
+                    for a, b in zip(stopped, iterate)] if early else iterate
+        elif not early and k < self.cap:
+            body = iterate
+        else:
+            z1, ll1, lu1, ok1, act1 = self.polish(z, ll, lu, d, ca.MX.zeros(n.get("na", 0)), 1)
+            final = ca.MX(1) if k == self.cap else self._mx_exit(k, mu, res, stat)
+            parts = [ca.MX.sym(v, x.sparsity()) for v, x in
+                     (("z1", z1), ("ll1", ll1), ("lu1", lu1), ("ok1", ok1), ("act1", act1))]
+            args = [*state, *parts, d]
+            zr, llr, lur, okr = self._mx_rounds(parts[0], parts[1], parts[2], parts[3],
+                                                parts[4], d)
+            branches = [ca.Function(f"flatctl_{label}_{k}", args, outs) for label, outs in (
+                ("polished", [*parts[:3], mu, res, stat, ca.MX(1), ca.MX(1)]),
+                ("rounds", [zr, llr, lur, mu, res, stat, okr, ca.MX(1)]),
+                ("next", iterate))]
+            choose = ca.Function.conditional(f"flatctl_after_{k}", branches[:2], branches[2])
+            index = ca.if_else(ok1, 0, ca.if_else(final, 1, 2))
+            body = choose.call([index, *state, z1, ll1, lu1, ok1, act1, d])
+        run = ca.Function(f"flatctl_after_{k}_run", [*state, d], body)
+        keep = ca.Function(f"flatctl_after_{k}_keep", [*state, d], state)
+        return ca.Function.conditional(f"flatctl_after_{k}_guarded", [run], keep)
+
+    def function(self, name: str) -> ca.Function:
+        """``(x, r, m, dt) -> (u, m_next)``: the step as one MX function of the pieces, by
+        the rule of :meth:`loop` and :meth:`verdict` (dt is not read: the pieces hold the
+        step's own) -- what CasADi's VM runs, the reference the C is checked against."""
+        n = self.sizes
+        x, r = ca.MX.sym("x", n["nx"]), ca.MX.sym("r", n["nr"])
+        m, dt = ca.MX.sym("m", n["nm"]), ca.MX.sym("dt")
+        nz, nl, nh = n["nz"], n["nl"], n["nh"]
+        z, ll, lu = m[:nz], m[nz:nz + nl], m[nz + nl:nz + nl + nh]
+        pol = ca.MX(0)
+        bodies = [self._mx_body(k) for k in range(1, self.cap + 1)]
+        for _ in range(self.outer):
+            d = self.linearize(z, x, r)
+            z, ll, lu = self.start(z, ll, lu)
+            z, ll, lu, mu, res, stat = self.iteration(z, ll, lu, d)
+            pol = stop = ca.MX(0)
+            for k, body in enumerate(bodies, start=1):
+                if self.polish is None and k == self.cap:
+                    break                      # the cap's iterations are done
+                z, ll, lu, mu, res, stat, pol, stop = body(stop, z, ll, lu, mu, res, stat,
+                                                           pol, stop, d)
+        finite = ca.sum1(ca.fabs(ca.vertcat(z, ll, lu))) < 1e300
+        solved = ca.logic_and(ca.logic_and(mu <= self.mu_tol, res <= self.res_tol),
+                              stat <= self.stat_tol)
+        ok = ca.logic_and(finite, ca.logic_or(pol, solved))
+        feasible = ca.logic_and(finite, res <= self.res_tol)
+        u, m_next = self.finish(z, ll, lu, m, ok, feasible)
+        return ca.Function(name, [x, r, m, dt], [u, m_next], ["x", "r", "m", "dt"],
+                           ["u", "m_next"])
+
+    def error_values(self) -> tuple[float, ...]:
+        """The command of a step refused for its inputs (zeros when none is given)."""
+        return self.error_input or (0.0,) * self.sizes["nu"]
+
+    def defines(self, name: str) -> str:
+        """``#define NAME_MU_TOL``, ``NAME_RES_TOL``, ``NAME_STAT_TOL`` (and
+        ``NAME_EXIT_MU``) lines."""
+        up = name.upper()
+        text = (f"#define {up}_MU_TOL {self.mu_tol!r}\n#define {up}_RES_TOL {self.res_tol!r}\n"
+                f"#define {up}_STAT_TOL {self.stat_tol!r}\n")
         if self.exit_mu is not None:
             text += f"#define {up}_EXIT_MU {self.exit_mu!r}\n"
         return text
@@ -165,19 +370,18 @@ class IterativeStep:
         inputs and outputs; an absent input reads as zeros, an absent output is skipped),
         so ``casadi.external(NAME, library)`` loads it."""
         prec = precision_of("double")
-        n, up = self.sizes, name.upper()
+        n = self.sizes
         nx, nu, nr, nm, nz, nl, nh = (n[k] for k in ("nx", "nu", "nr", "nm", "nz", "nl", "nh"))
-        size_sum = [f"  for (k = 0; k < {size}; ++k) size += fabs({label}[cur][k]);"
+        size_sum = [f"for (k = 0; k < {size}; ++k) size += fabs({label}[cur][k]);"
                     for label, size in (("z", nz), ("ll", nl), ("lu", nh)) if size]
         run = "\n".join([
             f"static void {name}_run(const double *x, const double *ref, const double *m, "
             "double *u, double *mn)", "{",
-            f"  double {self.iterate_arrays()};",
-            f"  double d[{n['nd']}], mu[1] = {{0.0}}, res[1] = {{0.0}};",
-            "  double size = 0.0;", "  int o, k, cur = 0;", *self.load_iterate("m", "  "),
-            *self.loop(name, "  "), *size_sum,
-            f"  (void){name}_finish(z[cur]{self.multipliers('cur')}, m, (mu[0] <= "
-            f"{up}_MU_TOL && res[0] <= {up}_RES_TOL && size < 1e300) ? 1.0 : 0.0, u, mn);",
+            f"  double {self.iterate_arrays()};", *(f"  {v}" for v in self.locals("double")),
+            "  double size = 0.0;", *self.load_iterate("m", "  "), *self.loop(name, "  "),
+            *self.verdict(name, "  ", [*size_sum, "finite = size < 1e300;"]),
+            f"  (void){name}_finish(z[cur]{self.multipliers('cur')}, m, ok ? 1.0 : 0.0, "
+            "feasible ? 1.0 : 0.0, u, mn);",
             "}", ""])
         return ("/* An iterative step of flatctl: its pieces through flatctl's emitter "
                 "(double). */\n#include <math.h>\n#include <stdint.h>\n#include <string.h>\n\n"
@@ -188,10 +392,11 @@ class IterativeStep:
 
     def digest(self) -> str:
         """What the C of this step is made of, by digest (equal pieces, equal C)."""
-        text = "".join(f.serialize() for f in (self.linearize, self.start, self.iteration,
-                                               self.finish))
+        pieces = (self.linearize, self.start, self.iteration, self.polish, self.finish)
+        text = "".join(f.serialize() for f in pieces if f is not None)
         text += repr((sorted(self.sizes.items()), self.iterations, self.outer,
-                      self.exit_mu, self.mu_tol, self.res_tol))
+                      self.exit_mu, self.mu_tol, self.res_tol, self.polish is None, self.cap,
+                      self.stat_tol, self.error_input, self.polish_rounds))
         return hashlib.sha256(text.encode()).hexdigest()
 
     def native(self) -> ca.Function:

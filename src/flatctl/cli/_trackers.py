@@ -2,8 +2,10 @@
 
 Both follow the reference of the file's ``[plan]`` (or ``--reference``), like ``--law
 tracker``; ``--Q`` and ``--R`` are the diagonal weights (default 1), ``--horizon`` the MPC's
-N (default 20), ``--iterations`` the most interior-point iterations per QP (default 10) and
-``--fixed-iterations`` runs them all at every step (``early_exit=False``). The plan's
+N (default 20), ``--iterations`` the interior-point iterations per QP (default 10: the most a
+QP that is solved by then runs), ``--max-iterations`` the most a QP that is not solved after
+``--iterations`` runs before its fallback (default 50), and ``--fixed-iterations`` runs
+exactly ``--iterations`` at every step (``early_exit=False``). The plan's
 input bounds clip the TV-LQR; the MPC takes all of the plan's bounds, inputs and states,
 as the constraints of its QPs (a state bound from x_1 on, as
 :func:`flatctl.trackers.mpc_tracker` does). The MPC predicts with the run's ``--dt``
@@ -89,14 +91,26 @@ def _mpc(ctx: LawContext) -> Built:
         raise UsageError(f"--iterations must be in 1..100 (interior-point iterations per QP); "
                          f"got {iterations}. Fix: e.g. --iterations 10.")
     fixed = bool(getattr(ctx.args, "fixed_iterations", False))
+    cap = getattr(ctx.args, "max_iterations", None)
+    least = 10 if iterations is None else iterations
+    if cap is not None and not least <= cap <= 500:
+        raise UsageError(f"--max-iterations must be in {least}..500 (at least --iterations: "
+                         f"the most interior-point iterations of a QP not solved after "
+                         f"--iterations); got {cap}. Fix: e.g. --max-iterations "
+                         f"{max(50, least)}.")
+    if cap is not None and fixed:
+        raise UsageError("--max-iterations does not apply with --fixed-iterations (every QP "
+                         "runs exactly --iterations). Fix: drop one of them.")
     trk = mpc_tracker(sys_, reference, Q, R, N=N, dt=dt, bounds=bounds,
                       params=list(plant.values()) or None, early_exit=not fixed,
-                      **({} if iterations is None else {"iterations": iterations}))
+                      **({} if iterations is None else {"iterations": iterations}),
+                      **({} if cap is None else {"max_iterations": cap}))
     count = trk.solver.iterations
     return Built(trk, plant, (f"law: nonlinear MPC (RTI), N = {N} steps of {dt:g} s, "
                               f"constraints {bounds} (inputs and states, from the plan), "
                               + (f"{count} interior-point iterations per QP (fixed)" if fixed
-                                 else f"at most {count} interior-point iterations per QP"),))
+                                 else f"at most {count} interior-point iterations per QP "
+                                 f"(up to {trk.solver.cap} until solved)"),))
 
 
 #: The tracker families of section 3.1 as ``--law`` entries.
@@ -104,9 +118,9 @@ TRACKER_LAWS = {
     "lqr": LawSpec("lqr", "the time-varying LQR along the planned reference (--Q, --R)",
                    frozenset({"Q", "R"}), True, _lqr),
     "mpc": LawSpec("mpc", "nonlinear MPC along the planned reference (--Q, --R, --horizon, "
-                   "--iterations, --fixed-iterations)",
-                   frozenset({"Q", "R", "horizon", "iterations", "fixed_iterations"}), True,
-                   _mpc),
+                   "--iterations, --max-iterations, --fixed-iterations)",
+                   frozenset({"Q", "R", "horizon", "iterations", "max_iterations",
+                              "fixed_iterations"}), True, _mpc),
 }
 
 
@@ -117,7 +131,11 @@ def add_tracker_options(p) -> None:
     p.add_argument("--horizon", type=int, default=None,
                    help="--law mpc: horizon N in steps (default 20)")
     p.add_argument("--iterations", type=int, default=None,
-                   help="--law mpc: the most interior-point iterations per QP (default 10)")
+                   help="--law mpc: interior-point iterations per QP (default 10: the most "
+                   "a QP that is solved by then runs)")
+    p.add_argument("--max-iterations", type=int, default=None,
+                   help="--law mpc: the most interior-point iterations of a QP not solved "
+                   "after --iterations, before its fallback (default 50)")
     p.add_argument("--fixed-iterations", action="store_true",
                    help="--law mpc: run all --iterations at every step (a fixed cost) "
                    "instead of stopping once the QP is solved")

@@ -61,7 +61,7 @@ def validate_sidecar(directory: Path, data: dict) -> str | None:
         return (f"its precision {str(data.get('precision'))[:20]!r} is not one of "
                 f"{sorted(PRECISIONS)}")
     recorded = data.get("sha256")
-    for path in targets(Path(directory), name)[:2]:
+    for path in targets(Path(directory), str(name))[:2]:
         digest = _digest(path)
         if digest is None:
             return f"{path.name} is missing or not a regular file"

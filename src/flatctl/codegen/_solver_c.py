@@ -4,20 +4,23 @@ one C file.
 :func:`flatctl.codegen.generate_c` writes a controller whose entry is a solver step here:
 its SX pieces (the C toolchain's :class:`~flatctl._c.IterativeStep`: linearization,
 interior start, one iteration, finish) each become one static straight-line function
-(the emitter of every law), and the entry points loop over them: at most ``iterations``
-iterations, so a step has a known worst-case cost; it breaks out once the subproblem is
-solved (the same test as the Python step's), else it runs them all with no branch on data
-beyond the checks. Double precision only (the interior point drives slacks to 1e-9 and
-below).
+(the emitter of every law), and the entry points loop over them by the rule of
+:meth:`flatctl._c.IterativeStep.loop` (the Python step's): with the early exit at most
+``max_iterations`` iterations, so a step has a known worst-case cost, breaking out once
+the subproblem is solved; without, exactly ``iterations``, with no branch on data beyond
+the checks; then the polish. Double precision only (the interior point drives slacks to
+1e-9 and below).
 
 Entry points (``NAME.h`` documents them; the conventions of the other laws):
 
 - ``int NAME_step(NAME_state *s, const double x[NX], const double ref[NR], double dt,
   double u[NU])``: one sample. Returns ``NAME_OK``; ``NAME_ERR_SOLVER`` when the QP was not
-  solved -- then u is the **fallback**, the previous plan's input for this step (within
-  the bounds), and the previous plan is kept, shifted -- or an input error code (NULL,
-  non-finite x, ref or carried state, bad dt, a non-finite finish) with u = 0 and the
-  carried state unchanged;
+  solved -- then u is the **fallback**: the last iterate's first input when that iterate
+  is finite and primal feasible (it becomes the warm start), else the previous plan's
+  input for this step, the previous plan kept, shifted; within the bounds either way --
+  or an input error code (NULL, non-finite x, ref or carried state, a dt that is not
+  ``NAME_DT`` within a relative 1e-9, a non-finite finish) with u = the safe command
+  (0 clipped into the input bounds: ``NAME_SAFE_U``) and the carried state unchanged;
 - ``int NAME_init_from_ref(NAME_state *s, const double ref[NR])``: the cold start (the
   entry's ``cold_start``: for the MPC the plan is the reference window) -- call it before
   the first step;
@@ -65,10 +68,15 @@ __all__ = ["SOLVER_ATOL", "SOLVER_CODES", "solver_vectors", "verify_solver_c",
            "write_solver_c"]
 
 #: Return codes of the MPC's entry points: those of every law, and the solver's own.
-SOLVER_CODES = (*ct.RETURN_CODES,
+SOLVER_CODES = (*((code, value, "dt is NaN, infinite, <= 0 or not the step's NAME_DT (within a "
+                                  "relative 1e-9): the MPC predicts with its own dt")
+                   if code == "ERR_DT" else (code, value, text)
+                   for code, value, text in ct.RETURN_CODES),
                 ("ERR_SOLVER", 7, "the QP was not solved (not converged or not finite): u is "
-                                  "the fallback, the previous plan's input for this step, "
-                                  "within the bounds; the previous plan is kept, shifted"))
+                                  "the fallback, the last iterate's input when it is finite "
+                                  "and primal feasible (then the warm start), else the "
+                                  "previous plan's input for this step (that plan kept, "
+                                  "shifted); within the bounds"))
 _CODE = {s: v for s, v, _ in SOLVER_CODES}
 #: C vs Python for the MPC: |c - p| <= SOLVER_ATOL * max(1, |p|) on u and on the carried
 #: plan and multipliers. Both run the same arithmetic in a different order (flatctl's
@@ -85,31 +93,34 @@ def _step_entry(entry: SolverEntry, name: str) -> str:
     n, up = step.sizes, name.upper()
     nz, nl, nh = n["nz"], n["nl"], n["nh"]
     cur = step.multipliers("cur")
+    finite = (f"finite = !{name}_bad_n(z[cur], {nz})"
+              + (f" && !{name}_bad_n(ll[cur], {nl})" if nl else "")
+              + (f" && !{name}_bad_n(lu[cur], {nh})" if nh else "") + ";")
     lines = [f"int {name}_step({name}_state *s, const double x[{up}_NX], "
              f"const double ref[{up}_NR], double dt, double u[{up}_NU])", "{",
-             f"  double out[{up}_NU] = {{0.0}};", f"  double {step.iterate_arrays()};",
-             f"  double d[{n['nd']}], mn[{up}_NM], mu[1] = {{0.0}}, res[1] = {{0.0}};",
-             "  int rc, o, k, cur = 0, ok;", f"  if (!u) return {up}_ERR_NULL;",
+             f"  static const double safe[{up}_NU] = {up}_SAFE_U;",
+             f"  double out[{up}_NU] = {{0.0}}, mn[{up}_NM];",
+             f"  double {step.iterate_arrays()};", *(f"  {v}" for v in step.locals("double")),
+             "  int rc;",
+             f"  if (!u) return {up}_ERR_NULL;",
              f"  if (!s || !x || !ref) rc = {up}_ERR_NULL;",
              f"  else if ({name}_bad_n(x, {up}_NX)) rc = {up}_ERR_STATE;",
              f"  else if ({name}_bad_n(ref, {up}_NR)) rc = {up}_ERR_REF;",
              f"  else if ({name}_bad_n(s->m, {up}_NM)) rc = {up}_ERR_MEMORY;",
-             f"  else if ({name}_bad(dt) || !(dt > 0.0)) rc = {up}_ERR_DT;", "  else {",
+             f"  else if ({name}_bad(dt) || !(fabs(dt - {up}_DT) <= 1e-9 * {up}_DT)) "
+             f"rc = {up}_ERR_DT;", "  else {",
              *step.load_iterate("s->m", "    ")]
     # the loop of the step (the same lines as the tracker's native C); the solved test on
     # the exponent bits, which -ffast-math cannot fold away
     lines += [*step.loop(name, "    "),
-              f"    ok = !{name}_bad_n(z[cur], {nz})"
-              + (f" && !{name}_bad_n(ll[cur], {nl})" if nl else "")
-              + (f" && !{name}_bad_n(lu[cur], {nh})" if nh else "")
-              + f" && !{name}_bad(mu[0]) && mu[0] <= {up}_MU_TOL && !{name}_bad(res[0])"
-              f" && res[0] <= {up}_RES_TOL;",
-              f"    if ({name}_finish(z[cur]{cur}, s->m, ok ? 1.0 : 0.0, out, mn)) {{",
+              *step.verdict(name, "    ", [finite], good=lambda v: f"!{name}_bad({v})"),
+              f"    if ({name}_finish(z[cur]{cur}, s->m, ok ? 1.0 : 0.0, feasible ? 1.0 : "
+              "0.0, out, mn)) {",
               f"      rc = {up}_ERR_RANGE;", "    } else {",
               "      memcpy(s->m, mn, sizeof mn);",
               f"      rc = ok ? {up}_OK : {up}_ERR_SOLVER;", "    }", "  }",
               f"  if (rc != {up}_OK && rc != {up}_ERR_SOLVER) {{",
-              f"    for (k = 0; k < {up}_NU; ++k) out[k] = 0.0;", "  }",
+              f"    for (k = 0; k < {up}_NU; ++k) out[k] = safe[k];", "  }",
               f"  for (k = 0; k < {up}_NU; ++k) u[k] = out[k];", "  return rc;", "}", ""]
     return "\n".join(lines)
 
@@ -140,9 +151,14 @@ def _init_entries(name: str) -> str:
 def _header(entry: SolverEntry, name: str) -> str:
     n, up, guard = entry.step.sizes, name.upper(), include_guard(name)
     codes = "\n".join(f"#define {up}_{s} {v}" for s, v, _ in SOLVER_CODES)
-    docs = "\n".join(f" *   {up}_{s} = {v}: {d}" for s, v, d in SOLVER_CODES)
+    docs = "\n".join(f" *   {up}_{s} = {v}: {d.replace('NAME_', up + '_')}"
+                     for s, v, d in SOLVER_CODES)
     sizes = "\n".join(f"#define {up}_{k.upper()} {v}" for k, v in
                       (("nx", n["nx"]), ("nu", n["nu"]), ("nr", n["nr"]), ("nm", n["nm"])))
+    safe = ", ".join(repr(v) for v in entry.step.error_values())
+    sizes += (f"\n\n/* The only sample time {name}_step accepts (within a relative 1e-9), and "
+              "the command it\n   gives when it refuses its inputs (0 clipped into the input "
+              f"bounds). */\n#define {up}_DT {entry.dt!r}\n#define {up}_SAFE_U {{{safe}}}\n")
     return (f"/*\n{_doc(entry, name)}\n *\n * Return codes:\n{docs}\n */\n"
             f"#ifndef {guard}\n#define {guard}\n\n#ifdef __cplusplus\nextern \"C\" {{\n#endif\n\n"
             f"{codes}\n\n/* Sizes: state, command, reference row, carried state. */\n{sizes}\n"
@@ -197,17 +213,19 @@ def _expected(entry: SolverEntry, X, R, M):
 
 def solver_vectors(entry: SolverEntry, n: int = 6, seed: int = 13) -> list[dict]:
     """Test vectors: rows of the reference (x, ref, m -> u, m_next, code), and bad rows
-    (NaN in x, ref, m; dt <= 0) with their codes."""
+    (NaN in x, ref, m; dt = 0 and dt off the step's by a relative 1e-6) with their codes
+    and the safe command."""
     X, R, M = entry.rows(n, seed)
     U, MN, codes = _expected(entry, X, R, M)
     out = [{"x": X[k], "r": R[k], "m": M[k], "dt": entry.dt, "rc": int(codes[k]),
             "poison": (0, 0, 0), "want": np.r_[U[k], MN[k]]} for k in range(len(X))]
-    zero = np.zeros(U.shape[1])
+    safe = np.array(entry.step.error_values())
     for slot, code in ((0, "ERR_STATE"), (1, "ERR_REF"), (2, "ERR_MEMORY")):
         out.append({"x": X[0], "r": R[0], "m": M[0], "dt": entry.dt, "rc": _CODE[code],
-                    "poison": (slot, 0, 1), "want": np.r_[zero, M[0]]})
-    out.append({"x": X[0], "r": R[0], "m": M[0], "dt": 0.0, "rc": _CODE["ERR_DT"],
-                "poison": (0, 0, 0), "want": np.r_[zero, M[0]]})
+                    "poison": (slot, 0, 1), "want": np.r_[safe, M[0]]})
+    for dt in (0.0, entry.dt * (1 + 1e-6)):       # not the step's dt: refused
+        out.append({"x": X[0], "r": R[0], "m": M[0], "dt": dt, "rc": _CODE["ERR_DT"],
+                    "poison": (0, 0, 0), "want": np.r_[safe, M[0]]})
     return out
 
 
@@ -375,10 +393,11 @@ def verify_solver_c(directory, name: str, controller, entry: SolverEntry, *,
                 (x, r, m)[slot][i] = np.nan
             Ub, MNb, RCb = run_solver_c(lib, sizes, [x], [r], [m], [v["dt"]])
             same = np.array_equal(MNb[0], m, equal_nan=True)
-            if RCb[0] != v["rc"] or np.any(Ub[0] != 0) or not same:
+            safe = v["want"][:sizes["nu"]]
+            if RCb[0] != v["rc"] or np.any(Ub[0] != safe) or not same:
                 failures.append(f"{name}_step: bad input (slot {slot}, dt {v['dt']}): expected "
-                                f"code {v['rc']}, u = 0, memory kept; got code {int(RCb[0])}, "
-                                f"u = {Ub[0].tolist()}")
+                                f"code {v['rc']}, u = {safe.tolist()}, memory kept; got code "
+                                f"{int(RCb[0])}, u = {Ub[0].tolist()}")
         k = int(np.argmax(scaled.max(axis=1)))
         worst = {"entry": f"{name}_step", "x": X[k].tolist(), "c": Uc[k].tolist(),
                  "python": U[k].tolist(), "abs_error": float(err[k].max())}

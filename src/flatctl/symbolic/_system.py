@@ -360,7 +360,8 @@ class System:
         {'k': 2.0}
         """
         import dataclasses
-        return dataclasses.replace(self, values=values)
+        # checked and converted to floats by __post_init__ (it refuses what is not a number)
+        return dataclasses.replace(self, values=dict(values))  # type: ignore[arg-type]
 
     # ------------------------------------------------------------------ access
     @property

@@ -75,10 +75,12 @@ def _doc(tracker: MPCTracker) -> tuple[str, ...]:
     bounds = ", ".join(f"{k} in [{a}, {b}]" for k, (a, b) in law.to_json()["bounds"].items())
     iterations = (f"{solver.iterations} iterations (fixed)" if solver.exit_mu is None else
                   f"at most {solver.iterations} iterations (it stops once mu <= "
-                  f"{solver.exit_mu!r} and the residual <= {RES_TOL!r})")
+                  f"{solver.exit_mu!r} and the residuals <= {RES_TOL!r}; a QP not solved "
+                  f"by then goes on, up to {solver.cap})")
     lines = [f"Nonlinear MPC of {law.system.name!r}: multiple shooting over N = {law.N} "
              f"RK4 steps of dt = {law.dt!r} s,",
-             f"{method}; each QP by a Riccati-based interior point, {iterations}.",
+             f"{method}; each QP by a Riccati-based interior point, {iterations},",
+             "then polished onto its active bounds (kept when it verifies).",
              f"  bounds: {bounds or 'none'}",
              f"  Q = {law.Q.tolist()}", f"  R = {law.R.tolist()}",
              f"  x     = {{{', '.join(law.state_names)}}} (measured state)",

@@ -19,10 +19,15 @@ Layouts (all row-major, one vector each):
 - reference row r: x_d,0 .. x_d,N (``<state>_d<j>``), u_d,0 .. u_d,N-1
   (``<input>_d<j>``), then P (``P_<i>_<j>``), nx(N+1) + nu N + nx^2 numbers;
 - decision vector z: stage j = [u_j, x_j+1], j = 0..N-1 (x_0 = x is not a variable);
-- memory m: z of the last plan, the multipliers of the finite lower and upper bounds of z
-  (``ll<i>``, ``lu<i>``), and three counters: ``status`` (0 after a solved QP, 1 after a
-  failed one), ``fails`` (failed QPs so far) and ``clips`` (commands that had to be
-  clipped into the bounds: 0 when the solver keeps them, as the interior point does).
+- memory m: the last QP's iterate -- z of the last plan (``z<i>``), the slacks of the
+  soft state bounds (``sl<i>``: the lower ones, then the upper ones), the multipliers of
+  the finite lower bounds of z (``ll<i>``), of the slacks' sl >= 0 (``lsl<i>``) and of the
+  finite upper bounds (``lu<i>``) -- and three counters: ``status`` (0 after a solved QP,
+  1 after a fallback), ``fails`` (fallbacks so far) and ``clips`` (commands that had to be
+  clipped into the bounds: 0 when the solver keeps them, as it does).
+
+The state bounds are soft (an exact L1 penalty, :data:`~flatctl.trackers.mpc.SOFT_WEIGHT`),
+the input bounds hard: a QP is always feasible.
 """
 
 from __future__ import annotations
@@ -152,6 +157,12 @@ class PredictiveLaw:
         il, ih = np.flatnonzero(np.isfinite(lo)), np.flatnonzero(np.isfinite(hi))
         return (il, lo[il]), (ih, hi[ih])
 
+    def soft(self) -> tuple[np.ndarray, np.ndarray]:
+        """Which of the :meth:`bounded` lower and upper bounds are soft: the states'."""
+        (il, _), (ih, _) = self.bounded()
+        w = self.nx + self.nu
+        return il % w >= self.nu, ih % w >= self.nu
+
     def diagnostic(self, name: str):
         return dict(self.diagnostics).get(name)
 
@@ -227,16 +238,20 @@ def predictive_law(sys: System, Q, R, *, N: int, dt: float, bounds: Mapping | No
     law = PredictiveLaw(name, sys, Qm, Rm, N, float(dt), x_lo, x_hi, u_lo, u_hi, sys.states,
                         reference, (), sys.input_names, ())
     (il, _), (ih, _) = law.bounded()
-    memory = (*(sym(f"z{i}") for i in range(law.nz)), *(sym(f"ll{i}") for i in range(il.size)),
+    ns = int(sum(mask.sum() for mask in law.soft()))
+    memory = (*(sym(f"z{i}") for i in range(law.nz)), *(sym(f"sl{i}") for i in range(ns)),
+              *(sym(f"ll{i}") for i in range(il.size)), *(sym(f"lsl{i}") for i in range(ns)),
               *(sym(f"lu{i}") for i in range(ih.size)), *(sym(c) for c in COUNTERS))
     chosen = tracking_outputs(sys, outputs)
     errors = [(f"error_{o}", sys.states[sys.state_names.index(o)]
                - xs[0][sys.state_names.index(o)]) for o in chosen]
     diagnostics = (*errors, ("position_error", sp.sqrt(sum(e**2 for _, e in errors))))
-    guards = ("u is the first input of the QP solution (bounds as constraints: an interior "
-              "point keeps every command strictly inside them)",
-              "a failed QP gives the previous plan's input for this step, clipped to the "
-              "bounds (status 1, fails + 1)",
+    guards = ("u is the first input of the QP solution (input bounds as hard constraints, "
+              "state bounds soft: an exact L1 penalty); a solved QP's active bounds are "
+              "met exactly (the polish), every other command is strictly inside them",
+              "a QP that is not solved gives its last iterate's first input when that "
+              "iterate is finite and primal feasible, else the previous plan's input for "
+              "this step, clipped to the bounds (status 1, fails + 1)",
               "x - x_d is a plain difference (no angle wrap)")
     return PredictiveLaw(name, sys, Qm, Rm, N, float(dt), x_lo, x_hi, u_lo, u_hi, sys.states,
                          reference, memory, sys.input_names, diagnostics, guards=guards)

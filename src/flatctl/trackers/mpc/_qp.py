@@ -3,19 +3,34 @@
 :class:`StageQP` is the QP of one multiple-shooting MPC step,
 
     min  sum_j 1/2 x_j'Q x_j + q_j'x_j + 1/2 u_j'R u_j + r_j'u_j + 1/2 x_N'P x_N + q_N'x_N
-    s.t. x_0 given, x_j+1 = A_j x_j + B_j u_j + c_j,  lo <= z <= hi (finite entries),
+         + w sum_i (sl_i + su_i)
+    s.t. x_0 given, x_j+1 = A_j x_j + B_j u_j + c_j,
+         lo <= z <= hi on the hard entries (the inputs),
+         lo - sl <= z <= hi + su, sl, su >= 0 on the soft entries (the states),
 
 solved by a primal-dual interior point (Mehrotra predictor-corrector) whose every Newton
-step is one Riccati factorization (shared by the predictor and the corrector) and two
-solves, O(N (nx + nu)^3) per iteration instead of the O((N (nx + nu))^3) of a dense KKT
-system. The iteration is one SX function (:meth:`StageQP.iteration`), run at most a given
-number of times (the caller stops once the iterate it returns is solved): straight-line
-code with no branch, no allocation and a known cost, which flatctl's C emitter writes like
-any law. Iterates stay strictly inside the bounds (fraction to the boundary 0.995, a full
-step when it keeps every slack above 0.5 % of its value), so a command taken from any
-iterate is within them. The structural zeros and constants of A_j, B_j (the Jacobian's
-sparsity: 1 on the diagonal, dt where an input drives a state) are built in, and only the
-upper triangle of each P is computed.
+step is one Riccati factorization (:mod:`~flatctl.trackers.mpc._riccati`, shared by the
+predictor and the corrector) and two solves, O(N (nx + nu)^3) per iteration instead of the
+O((N (nx + nu))^3) of a dense KKT system. A soft bound is an exact L1 penalty of weight w
+(above every multiplier the hard bound would have, the answer is the hard problem's
+wherever that is feasible, and a state outside its bound is steered back instead of making
+the QP infeasible); its slack is condensed out of the Newton system per entry as HPIPM
+does: the entry's barrier curvature becomes S1 S2 / (S1 + S2) (S1 of the bound, S2 of
+sl >= 0).
+
+The iteration is one SX function (:meth:`StageQP.iteration`), run at most a given number of
+times (the caller stops once the iterate it returns is solved): straight-line code with no
+branch, no allocation and a known cost, which flatctl's C emitter writes like any law.
+Iterates stay strictly inside the bounds (fraction to the boundary 0.995, a full step when
+it keeps every slack above 0.5 % of its value), so a command taken from any iterate is
+within them. Each iterate comes with its three KKT measures: the largest complementarity
+product, the largest violation of the linearized dynamics, and the largest stationarity
+residual (the Lagrangian's gradient in the inputs and slacks, the costates from the
+backward recursion lambda_N = P x_N + q_N - ll_N + lu_N, lambda_k = Q x_k + q_k +
+A_k' lambda_k+1 - ll_k + lu_k, which zero the state rows). The structural zeros and
+constants of A_j, B_j (the Jacobian's sparsity) are built in, and only the upper triangle
+of each P is computed. :mod:`~flatctl.trackers.mpc._polish` lands a solved iterate on its
+active bounds.
 """
 
 from __future__ import annotations
@@ -25,7 +40,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from ..lqr import symmetric
+from ._riccati import factor, reciprocal, solve
 
 __all__ = ["MU_MIN", "TAU", "StageQP"]
 
@@ -34,41 +49,27 @@ MU_MIN = 1e-8
 #: Fraction to the boundary of the interior point's steps.
 TAU = 0.995
 
-
-def _reciprocal(v):
-    """1 / v as a value to multiply by. Written 2 / (2 v) -- the same number, since
-    doubling is exact -- because CasADi rewrites x * (1 / v) back into x / v, and one
-    division per use is what the reciprocal is there to save."""
-    return 2 / (2 * v)
+_EMPTY = ca.SX(0, 1)
 
 
-def _chol(M: list[list]) -> tuple[list[list], list]:
-    """(L, 1 / diag(L)) with L L' = M: the reciprocals are kept so that every solve
-    multiplies (a division costs several multiplications in C)."""
-    n = len(M)
-    L: list[list] = [[None] * n for _ in range(n)]
-    inv: list = [None] * n
-    for j in range(n):
-        L[j][j] = ca.sqrt(M[j][j] - sum((L[j][k] * L[j][k] for k in range(j)), ca.SX(0)))
-        inv[j] = _reciprocal(L[j][j])
-        for i in range(j + 1, n):
-            L[i][j] = (M[i][j] - sum((L[i][k] * L[j][k] for k in range(j)), ca.SX(0))) * inv[j]
-    return L, inv
+def _ratio(dv, inv_v):
+    """max(0, max_i -dv_i / v_i): 1 / the longest step keeping v + a dv >= 0."""
+    worst = ca.SX(0.0)
+    for i in range(dv.numel()):
+        worst = ca.fmax(worst, -dv[i] * inv_v[i])
+    return worst
 
 
-def _chol_solve(factor: tuple[list[list], list], b: ca.SX) -> ca.SX:
-    """(L L')^-1 b, column by column, from :func:`_chol`'s factor."""
-    L, inv = factor
-    n, cols = len(L), []
-    for c in range(b.shape[1]):
-        y: list = [None] * n
-        for i in range(n):
-            y[i] = (b[i, c] - sum((L[i][k] * y[k] for k in range(i)), ca.SX(0))) * inv[i]
-        x: list = [None] * n
-        for i in range(n - 1, -1, -1):
-            x[i] = (y[i] - sum((L[k][i] * x[k] for k in range(i + 1, n)), ca.SX(0))) * inv[i]
-        cols.append(ca.vertcat(*x))
-    return ca.horzcat(*cols)
+def _largest(v, start=None):
+    """max_i |v_i| (0 for an empty v), by a chain of fmax."""
+    worst = ca.SX(0) if start is None else start
+    for i in range(v.numel()):
+        worst = ca.fmax(worst, ca.fabs(v[i]))
+    return worst
+
+
+def _pick(v, rows) -> ca.SX:
+    return v[rows.tolist()] if len(rows) else _EMPTY
 
 
 @dataclass(frozen=True, eq=False)
@@ -86,9 +87,15 @@ class StageQP:
         Stage weights (the terminal one comes with the data).
     lower, upper : (indices into z, values)
         Finite bounds of z = [u_0, x_1, u_1, x_2, ..., u_N-1, x_N].
+    soft_lower, soft_upper : ndarray of bool, optional
+        Which of those bounds are soft (an L1 penalty of ``soft_weight`` per unit of
+        violation); default none.
 
     The data vector d of one QP is [x_0, then per stage j: the varying entries of A_j and
-    of B_j (column-major) and c_j, then q_1 .. q_N, r_0 .. r_N-1, P (column-major)].
+    of B_j (column-major) and c_j, then q_1 .. q_N, r_0 .. r_N-1, P (column-major)]. The
+    iterate is (z~, ll~, lu) with z~ = [z, sl, su] (the slacks of the soft lower and upper
+    bounds, in bound order), ll~ = [ll, the multipliers of sl >= 0 and su >= 0], lu: every
+    multiplier of a lower bound row (hard or soft) in ll, of an upper one in lu.
     """
 
     nx: int
@@ -100,6 +107,9 @@ class StageQP:
     R: np.ndarray
     lower: tuple[np.ndarray, np.ndarray]
     upper: tuple[np.ndarray, np.ndarray]
+    soft_lower: np.ndarray | None = None
+    soft_upper: np.ndarray | None = None
+    soft_weight: float = 0.0
 
     @property
     def nz(self) -> int:
@@ -114,6 +124,21 @@ class StageQP:
         na, nb = self.n_varying
         return self.nx + self.N * (na + nb + self.nx) + self.N * (self.nx + self.nu) \
             + self.nx * self.nx
+
+    @property
+    def soft_rows(self) -> tuple[np.ndarray, np.ndarray]:
+        """Positions among the lower and among the upper bound rows of the soft ones."""
+        nl, nh = self.lower[0].size, self.upper[0].size
+        pick = lambda mask, n: (np.zeros(0, int) if mask is None else
+                                np.flatnonzero(np.asarray(mask, bool)[:n]))
+        return pick(self.soft_lower, nl), pick(self.soft_upper, nh)
+
+    @property
+    def iterate_sizes(self) -> tuple[int, int, int]:
+        """Lengths of z~, ll~ and lu (see the class)."""
+        rl, ru = self.soft_rows
+        ns = rl.size + ru.size
+        return self.nz + ns, self.lower[0].size + ns, self.upper[0].size
 
     # ------------------------------------------------------------ data packing
     def _matrix(self, fixed: np.ndarray, values) -> ca.SX:
@@ -163,132 +188,208 @@ class StageQP:
         return ca.vertcat(*parts)
 
     # ------------------------------------------------------------ the pieces
-    def _split(self, z):
+    def split(self, z):
         """(x_1..x_N, u_0..u_N-1) of z."""
         nx, nu = self.nx, self.nu
         w = nx + nu
         return ([z[k * w + nu:(k + 1) * w] for k in range(self.N)],
                 [z[k * w:k * w + nu] for k in range(self.N)])
 
-    def _factor(self, A, B, Qt, Rt, QN):
-        """Per stage (P_k+1, L_k, K_k, Hux_k), backwards; P symmetric from its triangle."""
-        N, P = self.N, QN
-        out: list = [None] * N
-        for k in range(N - 1, -1, -1):
-            PA, PB = ca.mtimes(P, A[k]), ca.mtimes(P, B[k])
-            Huu = Rt[k] + ca.mtimes(B[k].T, PB)
-            Hux = ca.mtimes(PB.T, A[k])
-            L = _chol([[Huu[i, j] for j in range(self.nu)] for i in range(self.nu)])
-            K = -_chol_solve(L, Hux)
-            out[k] = (P, L, K, Hux)
-            if k > 0:
-                P = symmetric(Qt[k - 1] + ca.mtimes(A[k].T, PA) + ca.mtimes(Hux.T, K))
-        return out
-
-    def _solve(self, fact, A, B, c, q, r, x0):
-        """x_1..x_N, u_0..u_N-1 of the equality-constrained LQ problem (one factorization)."""
-        N, p = self.N, q[-1]
-        ks: list = [None] * N
-        for k in range(N - 1, -1, -1):
-            P, L, _, Hux = fact[k]
-            pc = ca.mtimes(P, c[k]) + p
-            ks[k] = -_chol_solve(L, r[k] + ca.mtimes(B[k].T, pc))
-            if k > 0:
-                p = q[k - 1] + ca.mtimes(A[k].T, pc) + ca.mtimes(Hux.T, ks[k])
-        xs, us, x = [], [], x0
-        for k in range(N):
-            u = ca.mtimes(fact[k][2], x) + ks[k]
-            x = ca.mtimes(A[k], x) + ca.mtimes(B[k], u) + c[k]
-            us.append(u)
-            xs.append(x)
-        return xs, us
-
-    def _pack_z(self, xs, us) -> ca.SX:
+    def pack_z(self, xs, us) -> ca.SX:
         return ca.vertcat(*[v for k in range(self.N) for v in (us[k], xs[k])])
 
-    def iteration(self) -> ca.Function:
-        """One Mehrotra predictor-corrector step ``(z, ll, lu, d) -> (z, ll, lu, mu, res)``.
+    def scatter(self, rows_values) -> ca.SX:
+        """A vector over z with each (indices, values) pair added at its indices."""
+        out = ca.SX(self.nz, 1)
+        for idx, values in rows_values:
+            if len(idx):
+                out[idx.tolist()] = out[idx.tolist()] + values
+        return out
 
-        ``ll``, ``lu`` are the multipliers of the finite lower and upper bounds (> 0),
-        ``mu`` the complementarity and ``res`` the largest dynamics violation of the
-        iterate returned (what the caller's convergence test reads). ``z`` must be strictly
-        inside the bounds (:meth:`start` makes it so); it stays so. Every division of the
-        step is one reciprocal per slack and multiplier (2 (nl + nh) in all) and one per
-        Cholesky pivot; the step lengths come from a max-ratio test with no branch:
-        alpha_max = 1 / max_i(-dv_i / v_i), the step min(1, TAU alpha_max) -- a full step
-        whenever it keeps every slack above (1 - TAU) of its value, which ends the
-        dynamics residual of a warm start in one step.
+    def parts(self, zf, llf):
+        """(z, sl, su, ll, lsl, lsu) of an iterate's z~ and ll~."""
+        nz, nl = self.nz, self.lower[0].size
+        ns = self.soft_rows[0].size
+        a, b = nz + ns, nl + ns
+        return (zf[:nz], zf[nz:a], zf[a:], llf[:nl], llf[nl:b], llf[b:])
+
+    def slacks(self, z, sl, su):
+        """(s, t): z - lo + sl and hi - z + su on the lower and upper bound rows."""
+        (il, lv), (ih, hv) = self.lower, self.upper
+        rl, ru = self.soft_rows
+        s = z[il.tolist()] - lv if il.size else _EMPTY
+        t = hv - z[ih.tolist()] if ih.size else _EMPTY
+        if rl.size:
+            s[rl.tolist()] = s[rl.tolist()] + sl
+        if ru.size:
+            t[ru.tolist()] = t[ru.tolist()] + su
+        return s, t
+
+    def gaps(self, z, x0, A, B, c) -> list:
+        """A_j x_j + B_j u_j + c_j - x_j+1 of ``z``, j = 0..N-1."""
+        xs, us = self.split(z)
+        return [ca.mtimes(A[k], x0 if k == 0 else xs[k - 1]) + ca.mtimes(B[k], us[k]) + c[k]
+                - xs[k] for k in range(self.N)]
+
+    def gradient(self, z, q, r, P):
+        """The cost's gradient at ``z``: (Q x_j + q_j for j = 1..N-1 and P x_N + q_N,
+        R u_j + r_j for j = 0..N-1)."""
+        xs, us = self.split(z)
+        gx = [ca.mtimes(self.Q, xs[k]) + q[k] for k in range(self.N - 1)]
+        gx.append(ca.mtimes(P, xs[-1]) + q[-1])
+        return gx, [ca.mtimes(self.R, us[k]) + r[k] for k in range(self.N)]
+
+    def residual(self, z, x0, A, B, c):
+        """The largest |A_j x_j + B_j u_j + c_j - x_j+1| of ``z``."""
+        worst = ca.SX(0)
+        for gap in self.gaps(z, x0, A, B, c):
+            worst = _largest(gap, worst)
+        return worst
+
+    def stationarity(self, z, ll, lu, lsl, lsu, A, B, q, r, P):
+        """The largest entry of the Lagrangian's gradient in the inputs (the costates from
+        the backward recursion of the module, which zero the state rows) and in the soft
+        slacks (w - ll_i - lsl_i, w - lu_i - lsu_i)."""
+        (il, _), (ih, _) = self.lower, self.upper
+        rl, ru = self.soft_rows
+        g = self.scatter([(il, -ll), (ih, lu)])
+        gx, gu = self.split(g)
+        xs, us = self.split(z)
+        N = self.N
+        lam = ca.mtimes(P, xs[-1]) + q[-1] + gx[-1]
+        worst = ca.SX(0)
+        for k in range(N - 1, -1, -1):
+            worst = _largest(ca.mtimes(self.R, us[k]) + r[k] + ca.mtimes(B[k].T, lam)
+                             + gu[k], worst)
+            if k > 0:
+                lam = ca.mtimes(self.Q, xs[k - 1]) + q[k - 1] + ca.mtimes(A[k].T, lam) \
+                    + gx[k - 1]
+        w = self.soft_weight
+        worst = _largest(w - _pick(ll, rl) - lsl, worst)
+        return _largest(w - _pick(lu, ru) - lsu, worst)
+
+    def complementarity(self, s, t, sl, su, ll, lu, lsl, lsu):
+        """The largest complementarity product of the iterate."""
+        prod = ca.vertcat(s * ll, t * lu, sl * lsl, su * lsu)
+        worst = ca.SX(0)
+        for i in range(prod.numel()):
+            worst = ca.fmax(worst, prod[i])
+        return worst
+
+    def iteration(self) -> ca.Function:
+        """One Mehrotra predictor-corrector step ``(z, ll, lu, d) -> (z, ll, lu, mu, res,
+        stat)`` on the iterate (z~, ll~, lu) of the class.
+
+        ``mu`` is the largest complementarity product, ``res`` the largest dynamics
+        violation (the current one times 1 - the primal step: the Newton step meets the
+        linearized dynamics exactly) and ``stat`` the largest stationarity residual of the
+        iterate returned
+        (what the caller's convergence test reads). The iterate must be strictly inside
+        the bounds (:meth:`start` makes it so); it stays so. Every division of the step is
+        one reciprocal per slack and multiplier, one per soft entry (its condensed
+        curvature) and one per Cholesky pivot; the step lengths come from a max-ratio test
+        with no branch: alpha_max = 1 / max_i(-dv_i / v_i), the step min(1, TAU
+        alpha_max) -- a full step whenever it keeps every slack above (1 - TAU) of its
+        value, which ends the dynamics residual of a warm start in one step.
         """
-        nz, (il, lv), (ih, hv) = self.nz, self.lower, self.upper
-        z, d = ca.SX.sym("z", nz), ca.SX.sym("d", self.nd)
-        ll, lu = ca.SX.sym("ll", il.size), ca.SX.sym("lu", ih.size)
+        nzf, nlf, nh = self.iterate_sizes
+        (il, _), (ih, _) = self.lower, self.upper
+        rl, ru = self.soft_rows
+        zf, llf = ca.SX.sym("z", nzf), ca.SX.sym("ll", nlf)
+        lu, d = ca.SX.sym("lu", nh), ca.SX.sym("d", self.nd)
+        z, sl, su, ll, lsl, lsu = self.parts(zf, llf)
         x0, A, B, c, q, r, P = self.unpack(d)
-        empty = ca.SX(0, 1)
-        s = z[il.tolist()] - lv if il.size else empty
-        t = hv - z[ih.tolist()] if ih.size else empty
-        inv_s, inv_t = _reciprocal(s), _reciprocal(t)     # the reciprocals, once
-        inv_ll, inv_lu = _reciprocal(ll), _reciprocal(lu)
-        m = max(il.size + ih.size, 1)
-        mu = (ca.dot(s, ll) + ca.dot(t, lu)) / m
-        sig_l, sig_u = ll * inv_s, lu * inv_t
-        sigma_z = ca.SX(nz, 1)
-        if il.size:
-            sigma_z[il.tolist()] = sigma_z[il.tolist()] + sig_l
-        if ih.size:
-            sigma_z[ih.tolist()] = sigma_z[ih.tolist()] + sig_u
-        sx, su = self._split(sigma_z)
-        zx, zu = self._split(z)
+        w = self.soft_weight
+        s, t = self.slacks(z, sl, su)
+        inv_s, inv_t = reciprocal(s), reciprocal(t)      # the reciprocals, once
+        inv_sl, inv_su = reciprocal(sl), reciprocal(su)
+        inv_ll, inv_lu = reciprocal(ll), reciprocal(lu)
+        inv_lsl, inv_lsu = reciprocal(lsl), reciprocal(lsu)
+        m = max(il.size + ih.size + rl.size + ru.size, 1)
+        mu = (ca.dot(s, ll) + ca.dot(t, lu) + ca.dot(sl, lsl) + ca.dot(su, lsu)) / m
+        sig_l, sig_u = ll * inv_s, lu * inv_t            # S1 of every bound row
+        sig_sl, sig_su = lsl * inv_sl, lsu * inv_su      # S2 of the soft slacks
+        # the condensed slacks: 1 / (S1 + S2) and the curvature S1 S2 / (S1 + S2)
+        den_l = reciprocal(_pick(sig_l, rl) + sig_sl) if rl.size else _EMPTY
+        den_u = reciprocal(_pick(sig_u, ru) + sig_su) if ru.size else _EMPTY
+        eff_l, eff_u = ca.SX(sig_l), ca.SX(sig_u)
+        if rl.size:
+            eff_l[rl.tolist()] = _pick(sig_l, rl) * sig_sl * den_l
+        if ru.size:
+            eff_u[ru.tolist()] = _pick(sig_u, ru) * sig_su * den_u
+        sigma_z = self.scatter([(il, eff_l), (ih, eff_u)])
+        sx, su_w = self.split(sigma_z)
+        # the Newton step in delta form: its right-hand side from the iterate's gradient
+        # and dynamics gaps, so that a short step is as accurate as it is short (the
+        # multipliers' update multiplies it by S = multiplier / slack, up to 1e12)
+        gx, gu_c = self.gradient(z, q, r, P)
+        gaps = self.gaps(z, x0, A, B, c)
+        dx0 = ca.SX.zeros(self.nx)
         Qt = [self.Q + ca.diag(sx[k]) for k in range(self.N - 1)]
         QN = P + ca.diag(sx[-1])
-        Rt = [self.R + ca.diag(su[k]) for k in range(self.N)]
-        fact = self._factor(A, B, Qt, Rt, QN)
+        Rt = [self.R + ca.diag(su_w[k]) for k in range(self.N)]
+        fact = factor(A, B, Qt, Rt, QN, self.nu)
 
-        def newton(el, eu):
-            """Step (dz, ds, dt, dll, dlu) with complementarity targets el, eu."""
-            lin = ca.SX(nz, 1)
-            if il.size:
-                lin[il.tolist()] = lin[il.tolist()] - el * inv_s
-            if ih.size:
-                lin[ih.tolist()] = lin[ih.tolist()] + eu * inv_t
-            lx, lu_ = self._split(lin)
-            qs = [q[k] - sx[k] * zx[k] + lx[k] for k in range(self.N)]
-            rs = [r[k] - su[k] * zu[k] + lu_[k] for k in range(self.N)]
-            xs, us = self._solve(fact, A, B, c, qs, rs, x0)
-            dz = self._pack_z(xs, us) - z
-            ds = dz[il.tolist()] if il.size else empty
-            dt = -dz[ih.tolist()] if ih.size else empty
-            # (el - ll s - ll ds) / s and (eu - lu t - lu dt) / t, by the reciprocals
-            dll = el * inv_s - ll - sig_l * ds if il.size else empty
-            dlu = eu * inv_t - lu - sig_u * dt if ih.size else empty
-            return dz, ds, dt, dll, dlu
+        def newton(el, eu, esl, esu):
+            """Step (dz, dsl, dsu, ds, dt, dll, dlu, dlsl, dlsu) with complementarity
+            targets el, eu (bound rows) and esl, esu (soft slacks)."""
+            lin_l, lin_u = -el * inv_s, eu * inv_t
+            gl = _pick(el * inv_s, rl) + esl * inv_sl - w if rl.size else _EMPTY
+            gu = _pick(eu * inv_t, ru) + esu * inv_su - w if ru.size else _EMPTY
+            if rl.size:   # (S1 (esl / sl - w) - S2 el / s) / (S1 + S2)
+                lin_l[rl.tolist()] = (_pick(sig_l, rl) * (esl * inv_sl - w)
+                                      - sig_sl * _pick(el * inv_s, rl)) * den_l
+            if ru.size:   # (S2 eu / t - S1 (esu / su - w)) / (S1 + S2)
+                lin_u[ru.tolist()] = (sig_su * _pick(eu * inv_t, ru)
+                                      - _pick(sig_u, ru) * (esu * inv_su - w)) * den_u
+            lx, lu_ = self.split(self.scatter([(il, lin_l), (ih, lin_u)]))
+            dxs, dus = solve(fact, A, B, gaps, [gx[k] + lx[k] for k in range(self.N)],
+                             [gu_c[k] + lu_[k] for k in range(self.N)], dx0)
+            dz = self.pack_z(dxs, dus)
+            ds = _pick(dz, il)
+            dt = -_pick(dz, ih)
+            dsl = (gl - _pick(sig_l, rl) * _pick(ds, rl)) * den_l if rl.size else _EMPTY
+            dsu = (gu - _pick(sig_u, ru) * _pick(dt, ru)) * den_u if ru.size else _EMPTY
+            if rl.size:
+                ds[rl.tolist()] = ds[rl.tolist()] + dsl
+            if ru.size:
+                dt[ru.tolist()] = dt[ru.tolist()] + dsu
+            # (e - v dv - v ds) / slack, by the reciprocals
+            dll = el * inv_s - ll - sig_l * ds if il.size else _EMPTY
+            dlu = eu * inv_t - lu - sig_u * dt if ih.size else _EMPTY
+            dlsl = esl * inv_sl - lsl - sig_sl * dsl if rl.size else _EMPTY
+            dlsu = esu * inv_su - lsu - sig_su * dsu if ru.size else _EMPTY
+            return dz, dsl, dsu, ds, dt, dll, dlu, dlsl, dlsu
 
-        def ratio(dv, inv_v):
-            """max(0, max_i -dv_i / v_i): 1 / the longest step keeping v + a dv >= 0."""
-            worst = ca.SX(0.0)
-            for i in range(dv.numel()):
-                worst = ca.fmax(worst, -dv[i] * inv_v[i])
-            return worst
-
-        inv_p, inv_d = ca.vertcat(inv_s, inv_t), ca.vertcat(inv_ll, inv_lu)
-        zero_l, zero_u = ca.SX.zeros(il.size), ca.SX.zeros(ih.size)
-        dz, ds, dt, dll, dlu = newton(zero_l, zero_u)
-        ap = _reciprocal(ca.fmax(1.0, ratio(ca.vertcat(ds, dt), inv_p)))
-        ad = _reciprocal(ca.fmax(1.0, ratio(ca.vertcat(dll, dlu), inv_d)))
-        mu_aff = (ca.dot(s + ap * ds, ll + ad * dll) + ca.dot(t + ap * dt, lu + ad * dlu)) / m
+        inv_p = ca.vertcat(inv_s, inv_t, inv_sl, inv_su)
+        inv_d = ca.vertcat(inv_ll, inv_lu, inv_lsl, inv_lsu)
+        zeros = [ca.SX.zeros(n) for n in (il.size, ih.size, rl.size, ru.size)]
+        dz, dsl, dsu, ds, dt, dll, dlu, dlsl, dlsu = newton(*zeros)
+        dp, dd = ca.vertcat(ds, dt, dsl, dsu), ca.vertcat(dll, dlu, dlsl, dlsu)
+        pv, dv = ca.vertcat(s, t, sl, su), ca.vertcat(ll, lu, lsl, lsu)
+        ap = reciprocal(ca.fmax(1.0, _ratio(dp, inv_p)))
+        ad = reciprocal(ca.fmax(1.0, _ratio(dd, inv_d)))
+        mu_aff = ca.dot(pv + ap * dp, dv + ad * dd) / m
         sigma = ca.fmin(1.0, (mu_aff / ca.fmax(mu, MU_MIN)) ** 3)
         target = ca.fmax(sigma * mu, MU_MIN)
-        dz, ds, dt, dll, dlu = newton(target - ds * dll, target - dt * dlu)
-        ap = TAU / ca.fmax(TAU, ratio(ca.vertcat(ds, dt), inv_p))
-        ad = TAU / ca.fmax(TAU, ratio(ca.vertcat(dll, dlu), inv_d))
-        z_next, ll_next, lu_next = z + ap * dz, ll + ad * dll, lu + ad * dlu
-        s_n = z_next[il.tolist()] - lv if il.size else empty
-        t_n = hv - z_next[ih.tolist()] if ih.size else empty
-        mu_next = (ca.dot(s_n, ll_next) + ca.dot(t_n, lu_next)) / m
-        res_next = self._residual(z_next, x0, A, B, c)
-        return ca.Function("flatctl_ipm", [z, ll, lu, d],
-                           [z_next, ll_next, lu_next, mu_next, res_next],
+        dz, dsl, dsu, ds, dt, dll, dlu, dlsl, dlsu = newton(
+            target - ds * dll, target - dt * dlu, target - dsl * dlsl, target - dsu * dlsu)
+        dp, dd = ca.vertcat(ds, dt, dsl, dsu), ca.vertcat(dll, dlu, dlsl, dlsu)
+        ap = TAU / ca.fmax(TAU, _ratio(dp, inv_p))
+        ad = TAU / ca.fmax(TAU, _ratio(dd, inv_d))
+        z_n, sl_n, su_n = z + ap * dz, sl + ap * dsl, su + ap * dsu
+        ll_n, lu_n, lsl_n, lsu_n = ll + ad * dll, lu + ad * dlu, lsl + ad * dlsl, lsu + ad * dlsu
+        s_n, t_n = self.slacks(z_n, sl_n, su_n)
+        mu_next = self.complementarity(s_n, t_n, sl_n, su_n, ll_n, lu_n, lsl_n, lsu_n)
+        # the Newton step meets the linearized dynamics exactly: a step of ap leaves
+        # (1 - ap) of every gap (to rounding)
+        res_next = (1 - ap) * _largest(ca.vertcat(*gaps))
+        stat_next = self.stationarity(z_n, ll_n, lu_n, lsl_n, lsu_n, A, B, q, r, P)
+        return ca.Function("flatctl_ipm", [zf, llf, lu, d],
+                           [ca.vertcat(z_n, sl_n, su_n), ca.vertcat(ll_n, lsl_n, lsu_n),
+                            lu_n, mu_next, res_next, stat_next],
                            ["z", "ll", "lu", "d"],
-                           ["z_next", "ll_next", "lu_next", "mu", "res"])
+                           ["z_next", "ll_next", "lu_next", "mu", "res", "stat"])
 
     def start(self, margin: float, mu0: float) -> ca.Function:
         """``(z, ll, lu) -> (z, ll, lu)``: a strictly interior start from a warm one.
@@ -296,11 +397,15 @@ class StageQP:
         Every bounded entry is moved at least ``margin`` times its bound gap (or 1 for a
         one-sided bound) inside, and every multiplier is raised to at least ``mu0`` over
         its slack, so that the complementarity starts near ``mu0`` wherever the warm
-        start sat on a bound.
+        start sat on a bound. A soft slack starts at its warm value or ``mu0`` over its
+        multiplier, whichever is larger, and that multiplier at least at w minus the
+        bound's (where the slack's stationarity row w - ll_i - lsl_i vanishes).
         """
+        nzf, nlf, nh = self.iterate_sizes
         nz, (il, lv), (ih, hv) = self.nz, self.lower, self.upper
-        z = ca.SX.sym("z", nz)
-        ll, lu = ca.SX.sym("ll", il.size), ca.SX.sym("lu", ih.size)
+        rl, ru = self.soft_rows
+        zf, llf, lu = ca.SX.sym("z", nzf), ca.SX.sym("ll", nlf), ca.SX.sym("lu", nh)
+        z, sl, su, ll, lsl, lsu = self.parts(zf, llf)
         lo, hi = np.full(nz, -np.inf), np.full(nz, np.inf)
         lo[il], hi[ih] = lv, hv
         gap = np.where(np.isfinite(lo) & np.isfinite(hi), hi - lo, 1.0)
@@ -313,20 +418,16 @@ class StageQP:
                 zi = ca.fmin(zi, hi[i] - margin * gap[i])
             zs.append(zi)
         zn = ca.vertcat(*zs)
-        s = zn[il.tolist()] - lv if il.size else ca.SX(0, 1)
-        t = hv - zn[ih.tolist()] if ih.size else ca.SX(0, 1)
+        sl0, su0 = ca.fmax(sl, 0), ca.fmax(su, 0)
+        s, t = self.slacks(zn, sl0, su0)
         lln = ca.fmax(ll, mu0 / s) if il.size else ll
         lun = ca.fmax(lu, mu0 / t) if ih.size else lu
-        return ca.Function("flatctl_ipm_start", [z, ll, lu], [zn, lln, lun],
+        w = self.soft_weight
+        lsln = ca.fmax(ca.fmax(lsl, w - _pick(lln, rl)), mu0) if rl.size else lsl
+        lsun = ca.fmax(ca.fmax(lsu, w - _pick(lun, ru)), mu0) if ru.size else lsu
+        sln = ca.fmax(sl0, mu0 / lsln) if rl.size else sl
+        sun = ca.fmax(su0, mu0 / lsun) if ru.size else su
+        return ca.Function("flatctl_ipm_start", [zf, llf, lu],
+                           [ca.vertcat(zn, sln, sun), ca.vertcat(lln, lsln, lsun), lun],
                            ["z", "ll", "lu"], ["z_start", "ll_start", "lu_start"])
 
-    def _residual(self, z, x0, A, B, c):
-        """The largest |A_j x_j + B_j u_j + c_j - x_j+1| of ``z``."""
-        xs, us = self._split(z)
-        worst, x = ca.SX(0), x0
-        for k in range(self.N):
-            gap = ca.mtimes(A[k], x) + ca.mtimes(B[k], us[k]) + c[k] - xs[k]
-            for i in range(self.nx):
-                worst = ca.fmax(worst, ca.fabs(gap[i]))
-            x = xs[k]
-        return worst

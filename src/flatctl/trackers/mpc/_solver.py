@@ -9,26 +9,39 @@ One step of :class:`MPCTracker` (the problem is :class:`~flatctl.trackers.mpc.Pr
    c_j = F(x_bar_j, u_bar_j) - A_j x_bar_j - B_j u_bar_j; the cost is already quadratic, so
    Gauss-Newton's Hessian is exact: Q, R and the terminal P of the reference row;
 2. **solve the QP** by :class:`~flatctl.trackers.mpc.StageQP`: an interior start from
-   the warm primal and dual (:meth:`~flatctl.trackers.mpc.StageQP.start`), then at
-   most ``iterations`` Riccati-based Mehrotra iterations, each returning the iterate's
-   complementarity mu and largest dynamics residual; the QP stops early once mu <=
-   :data:`EXIT_MU` and the residual <= :data:`RES_TOL` (``early_exit=False``: never);
+   the warm primal and dual (:meth:`~flatctl.trackers.mpc.StageQP.start`), then
+   Riccati-based Mehrotra iterations, each returning the iterate's largest
+   complementarity product mu, its largest dynamics residual res and its largest
+   stationarity residual stat; after every iteration (with the early exit, the default)
+   the **polish** (:mod:`~flatctl.trackers.mpc._polish`: the iterate's active set, the
+   equality-constrained QP on it, checked as the QP's KKT point) -- the QP ends once a
+   polished point verifies, which warm-started is after the first iteration at most
+   steps. The iterations end once mu <= :data:`EXIT_MU`, res <= :data:`RES_TOL` and
+   stat <= :data:`STAT_TOL`; a QP not solved (the test of 4) after ``iterations`` goes
+   on, up to ``max_iterations``, until it is -- the cold start of a run, a large
+   disturbance; after the last iteration the polish has all its rounds.
+   ``early_exit=False``: exactly ``iterations``, then the polish's rounds, a fixed
+   cost. The state bounds are soft (an exact L1 penalty of weight :data:`SOFT_WEIGHT`
+   times the largest weight), the input bounds hard;
 3. ``method="rti"`` stops there (the real-time iteration: one QP per step);
    ``method="sqp"`` repeats 1-2 ``sqp_iterations`` times at the new iterate (full steps,
    the SQP solution when it has converged);
-4. **finish** (SX): the QP is *solved* when every iterate entry is finite, the
-   complementarity is at most :data:`MU_TOL` and the residual at most :data:`RES_TOL`.
-   Then u = the plan's first input; else the **fallback**: u = the previous plan's input
-   for this step (the first input of z_bar), and the previous plan is kept, shifted. Either
-   way u is clipped into the input bounds (a solved QP's u is strictly inside them, so
-   nothing is clipped; every clip is counted), and the memory becomes the plan shifted by
-   one step with the counters ``status`` (0 solved, 1 fallback), ``fails``, ``clips``.
+4. **finish** (SX): the QP is *solved* when its polish verified, or when the iterate is
+   finite with mu <= :data:`MU_TOL`, res <= RES_TOL and stat <= STAT_TOL. Then u = the
+   plan's first input. Else the **fallback** (status 1, fails + 1): the last iterate when
+   it is finite and primal feasible (res <= RES_TOL; the bounds hold at every iterate) --
+   its first input, and it is the next warm start --, or else the previous plan's input
+   for this step (the first input of z_bar), the previous plan kept, shifted. Either way u
+   is clipped into the input bounds (the solver keeps them, so nothing is clipped; every
+   clip is counted), and the memory becomes the plan shifted by one step with the
+   counters ``status`` (0 solved, 1 fallback), ``fails``, ``clips``.
 
 The composed step ``(x, r, m, dt) -> (u, m_next)`` is one CasADi Function (MX calling the
 SX pieces; the iterations after the first behind a CasADi conditional): the reference run
 in CasADi's VM. :attr:`MPCSolver.c_step` gives the same pieces to the C toolchain
 (:class:`flatctl._c.IterativeStep`), which writes the tracker's native step and, through
-:func:`flatctl.codegen.generate_c`, the robot's C.
+:func:`flatctl.codegen.generate_c`, the robot's C: all three run the loop rule of
+:meth:`flatctl._c.IterativeStep.loop`.
 """
 
 from __future__ import annotations
@@ -41,23 +54,37 @@ import numpy as np
 
 from ..._c import IterativeStep
 from ...compile import rk4_function
+from ._polish import POLISH_ROUNDS, polish_function
 from ._problem import PredictiveLaw
 from ._qp import StageQP
 
-__all__ = ["EXIT_MU", "ITERATIONS", "METHODS", "MU_TOL", "RES_TOL", "SQP_ITERATIONS",
-           "MPCSolver", "build_solver"]
+__all__ = ["EXIT_MU", "ITERATIONS", "MAX_ITERATIONS", "METHODS", "MU_TOL", "RES_TOL",
+           "SOFT_WEIGHT", "SQP_ITERATIONS", "STAT_TOL", "MPCSolver", "build_solver"]
 
-#: Interior-point iterations per QP (each one Riccati factorization and two solves).
+#: Interior-point iterations per QP (each one Riccati factorization and two solves): with
+#: the early exit, the most a QP that is solved by then runs ...
 ITERATIONS = 10
+#: ... and the most any QP runs (one not solved after ITERATIONS goes on until it is).
+MAX_ITERATIONS = 50
 #: SQP iterations per step of ``method="sqp"``.
 SQP_ITERATIONS = 8
-#: A QP counts as solved when its complementarity is at most this ...
+#: A QP counts as solved when its largest complementarity product is at most this ...
 MU_TOL = 1e-6
-#: ... and the linearized dynamics hold within this (their largest violation).
+#: ... the linearized dynamics hold within this (their largest violation) ...
 RES_TOL = 1e-6
-#: A QP stops iterating once its complementarity is at most this (ten times below
-#: MU_TOL, so a QP that stops is solved with a margin) and its residual at most RES_TOL.
+#: ... and the Lagrangian's gradient (inputs and soft slacks) is at most this.
+STAT_TOL = 1e-6
+#: A QP stops iterating once its largest complementarity product is at most this (ten
+#: times below MU_TOL, so a QP that stops is solved with a margin), its residual at most
+#: RES_TOL and its stationarity residual at most STAT_TOL.
 EXIT_MU = 1e-7
+#: The weight of the soft state bounds' L1 penalty, per unit of violation, relative to the
+#: largest entry of Q and R (at least 1): above every multiplier a hard state bound has on
+#: the problems flatctl solves (they are the cost's sensitivity to the bound: the weights
+#: times errors summed over the horizon), so that wherever the hard QP is feasible the
+#: soft one has its solution (exact penalty), and a state outside its bound is steered
+#: back instead of failing every QP.
+SOFT_WEIGHT = 1e4
 #: The interior start: bounded entries at least this fraction of their gap inside ...
 START_MARGIN = 1e-3
 #: ... and multipliers at least START_MU over their slack.
@@ -81,10 +108,11 @@ class MPCSolver:
     """The SX pieces of one MPC step (see the module) and how they are composed.
 
     ``linearize(z_bar, x, r) -> d``, ``start(z, ll, lu) -> (z, ll, lu)``,
-    ``iteration(z, ll, lu, d) -> (z, ll, lu, mu, res)``,
-    ``finish(z, ll, lu, m, ok) -> (u, m_next)``; at most ``iterations`` interior-point
-    iterations per QP (exactly that many when ``exit_mu`` is None), ``outer`` QPs per
-    step (1 for RTI).
+    ``iteration(z, ll, lu, d) -> (z, ll, lu, mu, res, stat)``,
+    ``polish(z, ll, lu, d, act, first) -> (z, ll, lu, ok, act_next)`` (one round),
+    ``finish(z, ll, lu, m, ok, feasible) -> (u, m_next)``; ``iterations`` interior-point
+    iterations per QP that is solved by then, at most ``max_iterations`` (exactly
+    ``iterations`` when ``exit_mu`` is None), ``outer`` QPs per step (1 for RTI).
     """
 
     law: PredictiveLaw
@@ -92,72 +120,56 @@ class MPCSolver:
     linearize: ca.Function
     start: ca.Function
     iteration: ca.Function
+    polish: ca.Function
     finish: ca.Function
     iterations: int
     outer: int
     exit_mu: float | None = EXIT_MU
+    max_iterations: int = MAX_ITERATIONS
 
     @property
     def sizes(self) -> dict[str, int]:
-        law, (il, _), (ih, _) = self.law, self.qp.lower, self.qp.upper
+        law = self.law
+        nzf, nlf, nh = self.qp.iterate_sizes
         return {"nx": law.nx, "nu": law.nu, "nr": len(law.reference), "nm": len(law.memory),
-                "nz": law.nz, "nl": int(il.size), "nh": int(ih.size), "nd": self.qp.nd}
+                "nz": nzf, "nl": nlf, "nh": nh, "nd": self.qp.nd,
+                "na": int(self.qp.lower[0].size + self.qp.upper[0].size)}
+
+    @property
+    def cap(self) -> int:
+        """The most interior-point iterations a QP runs."""
+        return self.iterations if self.exit_mu is None else self.max_iterations
 
     @property
     def c_step(self) -> IterativeStep:
         """The pieces as the C toolchain's iterative step (what the native step and the
         generated C are written from)."""
+        law = self.law
+        error_u = tuple(float(np.clip(0.0, lo, hi)) for lo, hi in zip(law.u_lo, law.u_hi))
         return IterativeStep(self.linearize, self.start, self.iteration, self.finish,
                              self.sizes, self.iterations, self.outer, self.exit_mu, MU_TOL,
-                             RES_TOL)
-
-    def guarded_iteration(self) -> ca.Function:
-        """``(done, z, ll, lu, mu, res, d) -> (z, ll, lu, mu, res)``: the iteration when
-        ``done`` is 0, the iterate unchanged when 1 (a CasADi conditional: in C a branch,
-        so a converged QP costs nothing more)."""
-        n = self.sizes
-        z, ll, lu = (ca.MX.sym(k, n[s]) for k, s in (("z", "nz"), ("ll", "nl"), ("lu", "nh")))
-        mu, res, d = ca.MX.sym("mu"), ca.MX.sym("res"), ca.MX.sym("d", n["nd"])
-        args = [z, ll, lu, mu, res, d]
-        run = ca.Function("flatctl_ipm_run", args, self.iteration.call([z, ll, lu, d]))
-        keep = ca.Function("flatctl_ipm_keep", args, [z, ll, lu, mu, res])
-        return ca.Function.conditional("flatctl_ipm_guarded", [run], keep)
+                             RES_TOL, polish=self.polish, polish_rounds=POLISH_ROUNDS,
+                             max_iterations=self.cap,
+                             stat_tol=STAT_TOL, error_input=error_u)
 
     def step_function(self, name: str = "flatctl_mpc_step") -> ca.Function:
         """``(x, r, m, dt) -> (u, m_next)`` as one MX Function (dt is checked, not used:
-        the model's step is the tracker's dt).
-
-        Each QP runs at most ``iterations`` interior-point iterations; with ``exit_mu``
-        set, it stops after the first iterate whose complementarity is at most
-        ``exit_mu`` and whose dynamics residual is at most :data:`RES_TOL` (the C of
-        :class:`flatctl._c.IterativeStep` breaks out of its loop on the same test)."""
-        n = self.sizes
-        x, r = ca.MX.sym("x", n["nx"]), ca.MX.sym("r", n["nr"])
-        m, dt = ca.MX.sym("m", n["nm"]), ca.MX.sym("dt")
-        z = m[:n["nz"]]
-        ll, lu = m[n["nz"]:n["nz"] + n["nl"]], m[n["nz"] + n["nl"]:n["nz"] + n["nl"] + n["nh"]]
-        mu = res = ca.MX(0)
-        exit_mu, guarded = self.exit_mu, self.guarded_iteration()
-        for _ in range(self.outer):
-            d = self.linearize(z, x, r)
-            z, ll, lu = self.start(z, ll, lu)
-            z, ll, lu, mu, res = self.iteration(z, ll, lu, d)
-            for _ in range(self.iterations - 1):
-                if exit_mu is None:
-                    z, ll, lu, mu, res = self.iteration(z, ll, lu, d)
-                else:
-                    done = ca.logic_and(mu <= exit_mu, res <= RES_TOL)
-                    z, ll, lu, mu, res = guarded(done, z, ll, lu, mu, res, d)
-        size = ca.sum1(ca.fabs(z)) + ca.sum1(ca.fabs(ll)) + ca.sum1(ca.fabs(lu))
-        ok = ca.logic_and(ca.logic_and(mu <= MU_TOL, res <= RES_TOL), size < 1e300)
-        u, m_next = self.finish(z, ll, lu, m, ok)
-        return ca.Function(name, [x, r, m, dt], [u, m_next], ["x", "r", "m", "dt"],
-                           ["u", "m_next"])
+        the model's step is the tracker's dt): the pieces composed by the loop rule of
+        :class:`flatctl._c.IterativeStep` -- with ``exit_mu`` set, after every
+        iteration a polish round, the QP ending once one verifies; the iterations end
+        once mu <= ``exit_mu``, res <= RES_TOL and stat <= STAT_TOL, or, after
+        ``iterations``, once the iterate is solved (mu <= MU_TOL, same residuals), at
+        most ``max_iterations``; then the polish's remaining rounds. Without, exactly
+        ``iterations``, then the polish."""
+        return self.c_step.function(name)
 
 
 def _linearize(law: PredictiveLaw, qp: StageQP, params) -> ca.Function:
     sys, nx, nu, N = law.system, law.nx, law.nu, law.N
-    zb, x, r = ca.SX.sym("z_bar", law.nz), ca.SX.sym("x", nx), ca.SX.sym("r", len(law.reference))
+    # z~ holds the plan and the soft slacks: the linearization reads the plan
+    zf, x, r = (ca.SX.sym("z_bar", qp.iterate_sizes[0]), ca.SX.sym("x", nx),
+                ca.SX.sym("r", len(law.reference)))
+    zb = zf[:law.nz]
     w = nx + nu
     us = [zb[k * w:k * w + nu] for k in range(N)]
     xs = [x] + [zb[k * w + nu:(k + 1) * w] for k in range(N)]
@@ -179,18 +191,31 @@ def _linearize(law: PredictiveLaw, qp: StageQP, params) -> ca.Function:
     q = [-ca.mtimes(law.Q, xd[k]) for k in range(1, N)] + [-ca.mtimes(P, xd[N])]
     rr = [-ca.mtimes(law.R, ud[k]) for k in range(N)]
     d = qp.pack(x, A, B, c, q, rr, P)
-    return ca.Function("flatctl_mpc_linearize", [zb, x, r], [d], ["z_bar", "x", "r"], ["d"])
+    return ca.Function("flatctl_mpc_linearize", [zf, x, r], [d], ["z_bar", "x", "r"], ["d"])
+
+
+def _shift(v, blocks):
+    """Each block (length, per stage) of ``v`` shifted one stage, its last stage held."""
+    out, pos = [], 0
+    for length, per_stage in blocks:
+        part = v[pos:pos + length]
+        pos += length
+        out.append(part if per_stage == 0 else
+                   ca.vertcat(part[per_stage:], part[length - per_stage:]))
+    return ca.vertcat(*out)
 
 
 def _finish(law: PredictiveLaw, qp: StageQP) -> ca.Function:
-    nz, nu, N = law.nz, law.nu, law.N
-    (il, _), (ih, _) = qp.lower, qp.upper
-    nl, nh = il.size, ih.size
-    z, ll, lu = ca.SX.sym("z", nz), ca.SX.sym("ll", nl), ca.SX.sym("lu", nh)
-    m, ok = ca.SX.sym("m", len(law.memory)), ca.SX.sym("ok")
-    zb, llb, lub = m[:nz], m[nz:nz + nl], m[nz + nl:nz + nl + nh]
-    status, fails, clips = m[-3], m[-2], m[-1]
-    pick = lambda a, b: ca.if_else(ok, a, b)
+    nu, N = law.nu, law.N
+    nzf, nlf, nh = qp.iterate_sizes
+    rl, ru = qp.soft_rows
+    nl = qp.lower[0].size
+    z, ll, lu = ca.SX.sym("z", nzf), ca.SX.sym("ll", nlf), ca.SX.sym("lu", nh)
+    m, ok, feasible = ca.SX.sym("m", len(law.memory)), ca.SX.sym("ok"), ca.SX.sym("feasible")
+    zb, llb, lub = m[:nzf], m[nzf:nzf + nlf], m[nzf + nlf:nzf + nlf + nh]
+    fails, clips = m[-2], m[-1]
+    keep = ca.logic_or(ok, feasible)      # solved, or the last iterate is a fallback
+    pick = lambda a, b: ca.if_else(keep, a, b)
     u_raw = pick(z[:nu], zb[:nu])
     parts = []
     for i in range(nu):          # clip on the finite sides only (C holds no infinity)
@@ -204,30 +229,29 @@ def _finish(law: PredictiveLaw, qp: StageQP) -> ca.Function:
     clipped = ca.SX(0)
     for i in range(nu):
         clipped = ca.fmax(clipped, u[i] != u_raw[i])
-
-    def shifted(v, per_stage):
-        if per_stage == 0:
-            return v
-        return ca.vertcat(v[per_stage:], v[v.numel() - per_stage:])
-    w = nz // N
-    m_next = ca.vertcat(shifted(pick(z, zb), w), shifted(pick(ll, llb), nl // N),
-                        shifted(pick(lu, lub), nh // N), 1 - ok, fails + 1 - ok,
+    primal = [(law.nz, law.nz // N), (rl.size, rl.size // N), (ru.size, ru.size // N)]
+    dual = [(nl, nl // N), (rl.size, rl.size // N), (ru.size, ru.size // N)]
+    m_next = ca.vertcat(_shift(pick(z, zb), primal), _shift(pick(ll, llb), dual),
+                        _shift(pick(lu, lub), [(nh, nh // N)]), 1 - ok, fails + 1 - ok,
                         clips + clipped)
-    del status
-    return ca.Function("flatctl_mpc_finish", [z, ll, lu, m, ok], [u, m_next],
-                       ["z", "ll", "lu", "m", "ok"], ["u", "m_next"])
+    return ca.Function("flatctl_mpc_finish", [z, ll, lu, m, ok, feasible], [u, m_next],
+                       ["z", "ll", "lu", "m", "ok", "feasible"], ["u", "m_next"])
 
 
 def build_solver(law: PredictiveLaw, plant_params, iterations: int, outer: int,
-                 exit_mu: float | None) -> MPCSolver:
+                 exit_mu: float | None, max_iterations: int = MAX_ITERATIONS) -> MPCSolver:
     """The solver of ``law`` for the plant parameters: the QP's structure from the RK4
-    step's Jacobian (its constant entries built in), the four pieces, the counts."""
+    step's Jacobian (its constant entries built in), the pieces, the counts."""
     step = rk4_function(law.system)
     xv, uv = ca.SX.sym("x", law.nx), ca.SX.sym("u", law.nu)
     nxt = step(xv, uv, ca.DM(list(plant_params)), law.dt)
     A_fixed, B_fixed = _fixed_entries(ca.jacobian(nxt, xv)), _fixed_entries(
         ca.jacobian(nxt, uv))
-    qp = StageQP(law.nx, law.nu, law.N, A_fixed, B_fixed, law.Q, law.R, *law.bounded())
+    soft_lower, soft_upper = law.soft()
+    weight = SOFT_WEIGHT * max(1.0, float(np.abs(law.Q).max()), float(np.abs(law.R).max()))
+    qp = StageQP(law.nx, law.nu, law.N, A_fixed, B_fixed, law.Q, law.R, *law.bounded(),
+                 soft_lower=soft_lower, soft_upper=soft_upper, soft_weight=weight)
     return MPCSolver(law, qp, _linearize(law, qp, plant_params),
-                     qp.start(START_MARGIN, START_MU), qp.iteration(), _finish(law, qp),
-                     iterations, outer, exit_mu)
+                     qp.start(START_MARGIN, START_MU), qp.iteration(),
+                     polish_function(qp, RES_TOL, STAT_TOL), _finish(law, qp),
+                     iterations, outer, exit_mu, max(max_iterations, iterations))

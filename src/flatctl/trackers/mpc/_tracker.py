@@ -39,9 +39,21 @@ from .._common import check_reference, discrete_jacobians, uniform_step
 from ..lqr import riccati_gains
 from ._entry import solver_entry
 from ._problem import COUNTERS, PredictiveLaw, predictive_law
-from ._solver import EXIT_MU, ITERATIONS, METHODS, SQP_ITERATIONS, MPCSolver, build_solver
+from ._solver import (
+    EXIT_MU,
+    ITERATIONS,
+    MAX_ITERATIONS,
+    METHODS,
+    SQP_ITERATIONS,
+    MPCSolver,
+    build_solver,
+)
 
-__all__ = ["MPCTracker", "mpc_tracker"]
+__all__ = ["MAX_ITERATIONS_CAP", "MPCTracker", "mpc_tracker"]
+
+#: The largest ``max_iterations`` accepted (every one of them is a guarded call of the MX
+#: step; the C loops).
+MAX_ITERATIONS_CAP = 500
 
 
 def _plant_params(sys: System, reference, params) -> tuple[float, ...]:
@@ -120,7 +132,7 @@ class MPCTracker:
                  bounds: Mapping | None = None, method: str = "rti",
                  iterations: int = ITERATIONS, sqp_iterations: int = SQP_ITERATIONS,
                  terminal=None, outputs=None, params=None, backend: str = "auto",
-                 early_exit: bool = True):
+                 early_exit: bool = True, max_iterations: int | None = None):
         check_reference(sys, reference)
         if method not in METHODS:
             raise ModelError(f"method must be one of {METHODS}; got {method!r}. Fix: 'rti' "
@@ -132,6 +144,16 @@ class MPCTracker:
                 raise ModelError(f"{label} must be an integer in 1..100; got {value!r}. Fix: "
                                  f"e.g. {label}={default}.")
         iterations, sqp_iterations = int(iterations), int(sqp_iterations)
+        if max_iterations is None:
+            max_iterations = max(MAX_ITERATIONS, iterations)
+        if isinstance(max_iterations, (bool, np.bool_)) \
+                or not isinstance(max_iterations, (int, np.integer)) \
+                or not iterations <= max_iterations <= MAX_ITERATIONS_CAP:
+            raise ModelError(f"max_iterations must be an integer in iterations.."
+                             f"{MAX_ITERATIONS_CAP} ({iterations}..{MAX_ITERATIONS_CAP} here: "
+                             "the most interior-point iterations a QP not solved after "
+                             f"`iterations` may run); got {max_iterations!r}. Fix: e.g. "
+                             f"max_iterations={max(MAX_ITERATIONS, iterations)}.")
         if backend not in ("auto", "c", "vm"):
             raise ModelError(f"backend must be one of ('auto', 'c', 'vm'); got {backend!r}.")
         if not isinstance(early_exit, (bool, np.bool_)):
@@ -144,7 +166,7 @@ class MPCTracker:
         self.terminal = None if terminal is None else _terminal(sys, terminal)
         self._solver = build_solver(self._law, self.plant_params, iterations,
                                     1 if method == "rti" else sqp_iterations,
-                                    EXIT_MU if early_exit else None)
+                                    EXIT_MU if early_exit else None, int(max_iterations))
         self._mx = self._solver.step_function()
         self._function, self._backend = self._compiled(backend)
         self._setup_buffers()
@@ -189,11 +211,13 @@ class MPCTracker:
 
     @property
     def params(self) -> Mapping[str, float]:
-        """The numbers baked in: horizon, step, the most interior-point iterations per QP,
-        QPs per step, and the exit complementarity (0: none, a fixed count) -- the weights
-        are ``law.Q``, ``law.R``."""
+        """The numbers baked in: horizon, step, the interior-point iterations per QP
+        (``iterations``; with the early exit a QP not solved by then runs up to
+        ``max_iterations``), QPs per step, and the exit complementarity (0: none, a fixed
+        count) -- the weights are ``law.Q``, ``law.R``."""
         return {"N": float(self.N), "dt": self.dt,
                 "iterations": float(self._solver.iterations),
+                "max_iterations": float(self._solver.cap),
                 "sqp_iterations": float(self._solver.outer),
                 "exit_mu": float(self._solver.exit_mu or 0.0)}
 
@@ -295,8 +319,9 @@ class MPCTracker:
     def step(self, x, r, dt: float) -> np.ndarray:
         """One sample: u, and the memory advanced (warm start shifted, counters).
 
-        A QP that is not solved gives the documented fallback (the previous plan's input,
-        within the bounds) and counts in ``counters['fails']``; it does not raise.
+        A QP that is not solved gives the documented fallback (its last iterate's input
+        when that iterate is finite and primal feasible, else the previous plan's, within
+        the bounds) and counts in ``counters['fails']``; it does not raise.
 
         Raises
         ------
@@ -322,7 +347,8 @@ class MPCTracker:
                 self._warned = True      # once per trajectory (reset() re-arms it)
                 warnings.warn(f"the MPC's QP was not solved at this step (fails so far: "
                               f"{int(self._mem[1 - phase][self._status + 1])}); it applied "
-                              "its documented fallback. Fix: more iterations= (mpc_tracker), "
+                              "its documented fallback. Fix: more max_iterations= "
+                              "(mpc_tracker), "
                               "a start nearer the reference, or looser bounds; .counters "
                               "counts them.", ControllerFallbackWarning, stacklevel=2)
             return self._u.copy()
@@ -426,18 +452,20 @@ class MPCTracker:
                             "terminal": "tv-lqr" if self.terminal is None else "fixed"}}
 
     def __repr__(self) -> str:
-        b = self._law.to_json()["bounds"]
+        b, solver = self._law.to_json()["bounds"], self._solver
+        count = (f"{solver.iterations} interior-point iterations" if solver.exit_mu is None
+                 else f"at most {solver.iterations} interior-point iterations (up to "
+                 f"{solver.cap} until solved)")
         return (f"MPCTracker({self.system.name!r}, {self.method}, N={self.N}, dt={self.dt:g}, "
-                f"{'at most ' if self._solver.exit_mu is not None else ''}"
-                f"{self._solver.iterations} interior-point iterations, bounds={b}, "
-                f"backend={self._backend!r})")
+                f"{count}, bounds={b}, backend={self._backend!r})")
 
 
 def mpc_tracker(sys: System, reference, Q, R, *, N: int, dt: float,
                 bounds: Mapping | None = None, method: str = "rti",
                 iterations: int = ITERATIONS, sqp_iterations: int = SQP_ITERATIONS,
                 terminal=None, outputs=None, params=None,
-                backend: str = "auto", early_exit: bool = True) -> MPCTracker:
+                backend: str = "auto", early_exit: bool = True,
+                max_iterations: int | None = None) -> MPCTracker:
     """Nonlinear MPC along ``reference`` for any model (see :mod:`flatctl.trackers.mpc`).
 
     Parameters
@@ -449,16 +477,26 @@ def mpc_tracker(sys: System, reference, Q, R, *, N: int, dt: float,
     N : int
         Horizon in steps; dt : float, the sample time (and the model's step).
     bounds : mapping, optional
-        ``{state or input: (lo, hi)}`` as constraints of every QP (states from x_1 on).
+        ``{state or input: (lo, hi)}`` as constraints of every QP (states from x_1 on):
+        the inputs' hard, the states' soft -- an exact L1 penalty of
+        :data:`~flatctl.trackers.mpc.SOFT_WEIGHT` times the largest weight per unit of
+        violation, so that a start outside a state bound is steered back.
     method : {'rti', 'sqp'}
         Gauss-Newton real-time iteration (one QP per step, warm-started from the shifted
         plan and multipliers) or SQP (``sqp_iterations`` QPs per step).
     iterations : int
-        The most interior-point iterations per QP (a known worst-case cost).
+        Interior-point iterations per QP: with the early exit, the most a QP that is
+        solved by then runs; without, exactly this many (a known cost).
+    max_iterations : int
+        With the early exit, the most interior-point iterations of a QP that is not solved
+        after ``iterations`` (it goes on until it is: the cold start of a run, a large
+        disturbance) -- the worst-case cost; at least ``iterations``; default
+        :data:`MAX_ITERATIONS` (or ``iterations`` when that is larger).
     early_exit : bool
-        Stop a QP's iterations once its complementarity is at most :data:`EXIT_MU` and
-        its dynamics residual at most :data:`RES_TOL` (default); False: always run
-        ``iterations`` (the same cost at every step).
+        Stop a QP's iterations once its largest complementarity product is at most
+        :data:`EXIT_MU` and its dynamics and stationarity residuals at most
+        :data:`RES_TOL`, :data:`STAT_TOL` (default); False: always run ``iterations`` (the
+        same cost at every step).
     terminal : array_like, optional
         A fixed terminal weight; default the TV-LQR cost-to-go at the window's end.
     outputs : sequence of str, optional
@@ -481,11 +519,12 @@ def mpc_tracker(sys: System, reference, Q, R, *, N: int, dt: float,
     tracker = MPCTracker(sys, reference, Q, R, N=N, dt=dt, bounds=bounds, method=method,
                       iterations=iterations, sqp_iterations=sqp_iterations, terminal=terminal,
                       outputs=outputs, params=params, backend=backend,
-                      early_exit=early_exit)
+                      early_exit=early_exit, max_iterations=max_iterations)
     # how it was made: data that pickles, so a sweep's workers can build it again
     tracker.recipe = (mpc_tracker, dict(sys=sys, reference=reference, Q=Q, R=R, N=N, dt=dt,
                                         bounds=bounds, method=method, iterations=iterations,
                                         sqp_iterations=sqp_iterations, terminal=terminal,
                                         outputs=outputs, params=params, backend=backend,
-                                        early_exit=early_exit))
+                                        early_exit=early_exit,
+                                        max_iterations=max_iterations))
     return tracker
