@@ -275,6 +275,17 @@ m = "kg"
 POLAR_ARM_PARAMS = {"J0": 0.05, "m": 0.5, "kphi": 1.0, "kr": 2.0, "dphi": 0.6, "dr": 1.5}
 
 
+# ---------------------------------------------------------------- the command line
+def run_cli(capsys, *argv) -> tuple[int, str, str]:
+    """``flatctl ARGV`` in-process through :func:`flatctl.cli.main` (the console script is
+    that function): (exit status, stdout, stderr). Arguments may be paths or numbers."""
+    from flatctl.cli import main
+
+    status = main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    return status, out, err
+
+
 def break_command(monkeypatch, command: str, message: str) -> None:
     """Make ``flatctl COMMAND`` raise ``RuntimeError(message)`` (a stand-in for a defect),
     through the CLI's own parser factory."""

@@ -1,7 +1,7 @@
 """A second textbook suite for :func:`flatctl.verify.verify_lyapunov`: fresh problems, each
 answer derived here (sympy, numpy) before the verifier is asked.
 
-None of these problems is in ``tests/test_verify_textbook.py``. Every test names its source;
+None of these problems is in ``tests/verify/test_textbook.py``. Every test names its source;
 "number not confirmed" means the example or exercise number was not checked against the
 book, and "constructed" means the instance was built for this suite (the theorem it
 illustrates is named). The derivations use only sympy and numpy: V-dot by ``sympy.diff``,
