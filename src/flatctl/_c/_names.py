@@ -224,10 +224,10 @@ def check_identifier(name: object, what: str = "name", *, derived: bool = True) 
     >>> check_identifier("pose_controller")
     'pose_controller'
     >>> try:
-    ...     check_identifier("sinf")
+    ...     check_identifier("sqrtf")
     ... except CodegenError as exc:
-    ...     print(str(exc)[:63])
-    'sinf' cannot be the name: 'sinf' is a name of the C standard l
+    ...     print(str(exc)[:65])
+    'sqrtf' cannot be the name: 'sqrtf' is a name of the C standard l
     """
     if not isinstance(name, str) or not _IDENT.match(name) or "__" in name:
         raise CodegenError(f"{name!r} cannot be the {what}: expected a C identifier (a letter, "

@@ -42,7 +42,8 @@ def rk4_function(sys: System, substeps: int = 1) -> ca.Function:
     [2.0, 0.0, 0.0]
     """
     if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
-        raise ValueError(f"substeps must be an integer >= 1; got {substeps!r}.")
+        raise InputError(f"substeps must be an integer >= 1; got {substeps!r}. Fix: e.g. "
+                         "substeps=4.")
     f = dynamics_function(sys)
     x, u = ca.SX.sym("x", sys.nstates), ca.SX.sym("u", sys.ninputs)
     p, h = ca.SX.sym("p", len(sys.parameters)), ca.SX.sym("h")

@@ -28,6 +28,7 @@ import sympy as sp
 
 from ..errors import ModelError, NotFlatError
 from ..symbolic import System
+from ._extension import extend
 
 __all__ = ["InputSubstitution", "Reformulation", "reformulate", "substitute_inputs"]
 
@@ -283,7 +284,6 @@ def reformulate(sys: System, analyse: Callable[[System], object],
     ``extension_for(system, error)`` names the input whose dynamic extension regularizes
     a singular J (None when none does).
     """
-    from ._flatness import extend
     current, subs, extended = sys, [], []
     last: Exception | None = None
     for _ in range(MAX_ROUNDS):

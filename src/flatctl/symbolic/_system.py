@@ -26,7 +26,6 @@ building a system takes time linear in its number of symbols and equations.
 
 from __future__ import annotations
 
-import functools
 import math
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -35,8 +34,9 @@ import sympy as sp
 
 from ..errors import ModelError
 from ._display import short
-from ._identifiers import symbol_name_problem, system_name_problem
-from ._units import Units, check_units
+from ._declarations import (as_expr, check_name, check_system_name, key_name, make_symbol,
+                            names_of, signs)
+from ._units import ReadOnlyMap, Units, check_units
 
 __all__ = ["KINDS", "System", "Law", "check_parameter_sign", "plain_number"]
 
@@ -45,114 +45,6 @@ KINDS = ("continuous", "discrete")
 
 #: A law as flatctl stores it: input symbol -> expression in states and parameters.
 Law = Mapping[sp.Symbol, sp.Expr]
-
-
-def key_name(key: object) -> str:
-    """The name a mapping key stands for: a str itself, a Symbol its ``name``."""
-    if isinstance(key, str):
-        return key
-    name = getattr(key, "name", None)
-    return name if isinstance(name, str) else repr(key)
-
-
-def _check_name(name: object, role: str, system: str) -> str:
-    if not isinstance(name, str):
-        raise ModelError(
-            f"{role} names of {system!r} must be strings; got {short(repr(name))} of type "
-            f"{type(name).__name__}. Fix: give the name as text, e.g. 'x'."
-        )
-    problem = symbol_name_problem(name)
-    if problem is not None:
-        raise ModelError(
-            f"A {role.lower()} name of {system!r} is not usable: {problem}. Fix: rename it, "
-            f"e.g. {role.lower()}_1."
-        )
-    return name
-
-
-def check_system_name(name: object) -> str:
-    """``name`` if it is a usable system name, else a ModelError saying why."""
-    problem = system_name_problem(name)
-    if problem is not None:
-        raise ModelError(f"The system name {problem}. Fix: name it with ASCII letters, "
-                         "digits, '_', '-' and '.', starting with a letter, e.g. 'my-robot'.")
-    return name  # type: ignore[return-value]  # checked: a str
-
-
-def _names_of(items: object, role: str, system: str) -> list:
-    """A sequence of names or symbols as a list; one string is refused (``"xy"`` would
-    otherwise read as the names 'x' and 'y')."""
-    if isinstance(items, (str, bytes)) or not isinstance(items, Iterable):
-        raise ModelError(f"The {role} of {system!r} must be a list of names such as "
-                         f"['x', 'y']; got {type(items).__name__} {short(repr(items))}. Fix: "
-                         "put the names in a list.")
-    return list(items)
-
-
-def _signs(system: str, declared: list, positive: object, nonnegative: object
-           ) -> tuple[set, set]:
-    """The names declared positive and nonnegative, each a state or parameter."""
-    groups = tuple(set(_names_of(items, f"{label} names", system)) for items, label in
-                   ((positive, "positive"), (nonnegative, "nonnegative")))
-    names = [key_name(n) for n in declared]
-    known = set(names)
-    for group, label in zip(groups, ("positive", "nonnegative")):
-        unknown = sorted(str(g) for g in group if g not in known)
-        if unknown:
-            raise ModelError(f"{label} names {unknown} of {system!r}, which are not "
-                             f"declared states or parameters (inputs carry no sign "
-                             f"assumption); states and parameters: {short(names, 200)}.")
-    return groups[0], groups[1]
-
-
-def _make_symbol(item: str | sp.Symbol, role: str, system: str, **assumptions) -> sp.Symbol:
-    if isinstance(item, sp.Symbol):  # its name is checked with the others in __post_init__
-        if item.is_real is False:
-            raise ModelError(f"{role} {item.name!r} of {system!r} is declared non-real; flatctl "
-                             "works with real symbols. Fix: declare it real=True.")
-        if item.is_real and not assumptions:
-            return item
-        merged = {**{k: v for k, v in item.assumptions0.items() if k in ("positive",
-                                                                          "nonnegative")},
-                  **assumptions}
-        if item.assumptions0 == _closure(tuple(sorted(merged.items()))):
-            return item  # the symbol it would be rebuilt as (saves building it again)
-        return sp.Symbol(item.name, real=True, **merged)
-    return sp.Symbol(_check_name(item, role, system), real=True, **assumptions)
-
-
-@functools.lru_cache(maxsize=32)
-def _closure(assumptions: tuple[tuple[str, bool], ...]) -> dict:
-    """Every assumption a real symbol with ``assumptions`` carries (sympy's closure)."""
-    return sp.Dummy(real=True, **dict(assumptions)).assumptions0
-
-
-_NON_FINITE = frozenset({sp.nan, sp.zoo, sp.oo, sp.S.NegativeInfinity})
-
-
-def _as_expr(value: object, where: str) -> sp.Expr:
-    """Accept sympy expressions and Python numbers; never parse text."""
-    if isinstance(value, sp.Basic):
-        if not _NON_FINITE.isdisjoint((value,) if value.is_Atom else value.atoms()):
-            raise ModelError(f"{where}: got {short(value)}, which contains an infinite or "
-                             "undefined value (oo, zoo or nan). Fix: give a finite expression.")
-        return value
-    if isinstance(value, bool):
-        raise ModelError(f"{where}: expected a sympy expression or a number, got the bool "
-                         f"{value!r}. Fix: give an expression.")
-    if isinstance(value, int):
-        return sp.Integer(value)
-    if isinstance(value, float):
-        if not math.isfinite(value):
-            raise ModelError(f"{where}: got the non-finite number {value!r}. Fix: give a "
-                             "finite number or an expression.")
-        return sp.Float(value)
-    if isinstance(value, str):
-        raise ModelError(f"{where}: got the string {value!r}; flatctl never evaluates text "
-                         "passed as an expression. Fix: build it with sympy from the system's "
-                         "symbols (sys['x']), or load a model file with flatctl.load_model.")
-    raise ModelError(f"{where}: expected a sympy expression or a number, got "
-                     f"{type(value).__name__} {value!r}.")
 
 
 @dataclass(frozen=True, repr=False)
@@ -251,9 +143,9 @@ class System:
         2*u*x
         """
         check_system_name(name)
-        states, inputs, parameters = (_names_of(items, role, name) for items, role in (
+        states, inputs, parameters = (names_of(items, role, name) for items, role in (
             (states, "states"), (inputs, "inputs"), (parameters, "parameters")))
-        positive, nonnegative = _signs(name, [*states, *parameters], positive, nonnegative)
+        positive, nonnegative = signs(name, [*states, *parameters], positive, nonnegative)
 
         def assume(item):
             n = item if isinstance(item, str) else item.name
@@ -263,9 +155,9 @@ class System:
                 return {"nonnegative": True}
             return {}
 
-        xs = tuple(_make_symbol(s, "State", name, **assume(s)) for s in states)
-        us = tuple(_make_symbol(s, "Input", name) for s in inputs)
-        ps = tuple(_make_symbol(s, "Parameter", name, **assume(s)) for s in parameters)
+        xs = tuple(make_symbol(s, "State", name, **assume(s)) for s in states)
+        us = tuple(make_symbol(s, "Input", name) for s in inputs)
+        ps = tuple(make_symbol(s, "Parameter", name, **assume(s)) for s in parameters)
         if not xs:
             raise ModelError(f"System {name!r} declares no state. Fix: list at least one.")
         seen: dict[str, str] = {}
@@ -318,7 +210,7 @@ class System:
             if missing:
                 raise ModelError(f"Dynamics of {name!r} miss the states {missing}: "
                                  f"{len(keyed)} equations for {len(names)} states.")
-            return [_as_expr(keyed[n], f"dynamics of {n!r} in {name!r}") for n in names]
+            return [as_expr(keyed[n], f"dynamics of {n!r} in {name!r}") for n in names]
         if isinstance(dynamics, sp.MatrixBase):
             dynamics = list(dynamics)
         if isinstance(dynamics, (str, bytes)) or not isinstance(dynamics, Sequence):
@@ -328,12 +220,12 @@ class System:
             raise ModelError(f"System {name!r} has {len(xs)} states {names} but "
                              f"{len(dynamics)} dynamics equations. Fix: give one dx/dt per "
                              "state.")
-        return [_as_expr(e, f"dynamics of {n!r} in {name!r}") for n, e in zip(names, dynamics)]
+        return [as_expr(e, f"dynamics of {n!r} in {name!r}") for n, e in zip(names, dynamics)]
 
     @staticmethod
     def _canonical(by_name: Mapping[str, sp.Symbol], allowed: set | frozenset, expr,
                    where: str) -> sp.Expr:
-        expr = _as_expr(expr, where)
+        expr = as_expr(expr, where)
         swap = {}
         for s in expr.free_symbols:
             s_name = getattr(s, "name", None)
@@ -357,7 +249,7 @@ class System:
                     raise ModelError(f"{role}s of {self.name!r} are sympy Symbols; got "
                                      f"{type(s).__name__} {short(repr(s))}. Fix: build the "
                                      "system with System.create.")
-                _check_name(s.name, role, self.name)
+                check_name(s.name, role, self.name)
         by_name = {s.name: s for s in (*self.states, *self.inputs, *self.parameters)}
         if len(by_name) != len(self.states) + len(self.inputs) + len(self.parameters):
             raise ModelError(f"Duplicate symbol names in {self.name!r}.")
@@ -386,7 +278,6 @@ class System:
         object.__setattr__(self, "_allowed", (no_inputs, no_inputs | frozenset(self.inputs)))
 
     def _checked_values(self, values) -> Mapping[str, float]:
-        from types import MappingProxyType
         names = {p.name: p for p in self.parameters}
         out = {}
         for name, value in dict(values or {}).items():
@@ -406,7 +297,7 @@ class System:
                                  "its reciprocal overflows). Fix: the value in other units, "
                                  "or 0 where the parameter may vanish.")
             out[name] = v
-        return MappingProxyType(out)
+        return ReadOnlyMap(out)     # read-only, and it pickles (sweeps send systems)
 
     def with_values(self, values: Mapping[str, object]) -> System:
         """The same system with these parameter values known (see ``values``).

@@ -18,34 +18,36 @@ from collections.abc import Iterable, Iterator, Mapping
 from ..errors import ModelError
 from ._display import short
 
-__all__ = ["MAX_UNIT_LENGTH", "Units", "check_units", "unit_problem", "with_file_units"]
+__all__ = ["MAX_UNIT_LENGTH", "ReadOnlyMap", "Units", "check_units", "unit_problem",
+           "with_file_units"]
 
 #: Longest unit text accepted (``"kg*m^2/s^2"`` is 10).
 MAX_UNIT_LENGTH = 32
 _REFUSED = "$\\[]"
 
 
-class Units(Mapping):
-    """A read-only ``{name: unit}`` mapping that hashes, compares and pickles like a
-    tuple of pairs (a ``MappingProxyType`` does not pickle).
+class ReadOnlyMap(Mapping):
+    """A read-only mapping that hashes, compares and pickles like a tuple of pairs (a
+    ``MappingProxyType`` does not pickle, and frozen results travel to sweep workers).
 
     Examples
     --------
-    >>> u = Units({"x": "m"})
-    >>> u["x"], dict(u), u == {"x": "m"}
-    ('m', {'x': 'm'}, True)
+    >>> import pickle
+    >>> m = ReadOnlyMap({"k": 2.0})
+    >>> m["k"], pickle.loads(pickle.dumps(m)) == m, hash(m) == hash(ReadOnlyMap(k=2.0))
+    (2.0, True, True)
     """
 
     __slots__ = ("_items",)
-    _items: dict[str, str]
+    _items: dict
 
-    def __init__(self, items: Mapping[str, str] | Iterable[tuple[str, str]] = ()):
-        self._items = dict(items)
+    def __init__(self, items=(), **more):
+        self._items = dict(items, **more)
 
-    def __getitem__(self, key: str) -> str:
+    def __getitem__(self, key):
         return self._items[key]
 
-    def __iter__(self) -> Iterator[str]:
+    def __iter__(self) -> Iterator:
         return iter(self._items)
 
     def __len__(self) -> int:
@@ -55,10 +57,27 @@ class Units(Mapping):
         return hash(tuple(self._items.items()))
 
     def __reduce__(self):
-        return (Units, (tuple(self._items.items()),))
+        return (type(self), (tuple(self._items.items()),))
 
     def __repr__(self) -> str:
-        return f"Units({self._items!r})"
+        return f"{type(self).__name__}({self._items!r})"
+
+
+class Units(ReadOnlyMap):
+    """A read-only ``{name: unit}`` mapping (see :class:`ReadOnlyMap`).
+
+    Examples
+    --------
+    >>> u = Units({"x": "m"})
+    >>> u["x"], dict(u), u == {"x": "m"}
+    ('m', {'x': 'm'}, True)
+    """
+
+    __slots__ = ()
+    _items: dict[str, str]
+
+    def __init__(self, items: Mapping[str, str] | Iterable[tuple[str, str]] = ()):
+        super().__init__(items)
 
 
 def unit_problem(unit: object) -> str | None:
