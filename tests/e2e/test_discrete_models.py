@@ -201,3 +201,19 @@ def test_to_control_of_a_discrete_model_is_discrete(dint):
     pc = fc.to_control(dint)
     assert pc.dt == DT and control.isdtime(pc)
     assert np.allclose(pc.updfcn(0, [1.0, 2.0], [3.0], {}), [1.2, 2.3])
+
+
+@pytest.mark.parametrize("law", ["lqr", "mpc"])
+def test_the_trackers_follow_a_discrete_plan_from_the_command_line(tmp_path, capsys, law):
+    import json
+
+    from flatctl.cli import main
+    path = tmp_path / "dint.toml"
+    path.write_text(FILE + '\n[plan]\nx0 = [0, 0]\nxf = [1, 0]\nN = 30\n')
+    assert main(["simulate", str(path), "--law", law, "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["steps"] == 30 and doc["converged"] is True
+    assert doc["final_position_error"] < 1e-9 and doc.get("fallbacks", 0) == 0
+    # the step is the model's: another --dt is refused, with the fix
+    assert main(["simulate", str(path), "--law", law, "--dt", "0.05"]) == 2
+    assert "discrete-time model" in capsys.readouterr().err

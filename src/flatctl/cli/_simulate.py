@@ -397,12 +397,13 @@ def cmd_simulate(args) -> int:
     if args.noise is not None and not (math.isfinite(args.noise) and args.noise >= 0):
         raise UsageError(f"--noise must be a standard deviation >= 0; got {args.noise}.")
     args.noise = args.noise or 0.0
-    if sys_ is not None and sys_.is_discrete:       # a discrete model steps by its own dt
-        if args.dt is not None and abs(args.dt - sys_.dt) > 1e-12 * sys_.dt:
-            raise UsageError(f"--dt {args.dt:g}: {sys_.name!r} is a discrete-time model with "
-                             f"the sample time dt = {sys_.dt:g} s. Fix: drop --dt (or --dt "
-                             f"{sys_.dt:g}).")
-        args.dt = sys_.dt
+    if getattr(sys_, "is_discrete", False):    # a discrete model steps by its own dt
+        name, sample = getattr(sys_, "name", "?"), float(getattr(sys_, "dt", 0.0))
+        if args.dt is not None and abs(args.dt - sample) > 1e-12 * sample:
+            raise UsageError(f"--dt {args.dt:g}: {name!r} is a discrete-time model with "
+                             f"the sample time dt = {sample:g} s. Fix: drop --dt (or --dt "
+                             f"{sample:g}).")
+        args.dt = sample
     if args.dt is None:
         args.dt = TRACKER_FAMILY_DT if kind in ("lqr", "mpc") else DEFAULT_DT
     if kind == "pose":

@@ -96,8 +96,9 @@ def check_sample_time(sys: System, dt, where: str) -> float:
     time of a discrete one (None gives it), else an InputError naming both."""
     if not sys.is_discrete:
         return dt
-    if dt is None or abs(float(dt) - sys.dt) <= 1e-12 * sys.dt:
-        return sys.dt
+    sample = float(sys.dt or 0.0)          # set (> 0) on every discrete model
+    if dt is None or abs(float(dt) - sample) <= 1e-12 * sample:
+        return sample
     raise InputError(f"{where}: dt = {dt!r} s, but {sys.name!r} is a discrete-time model "
                      f"with the sample time dt = {sys.dt:g} s; its steps cannot be resized. "
                      f"Fix: dt={sys.dt:g} (CLI --dt {sys.dt:g}), or leave dt out.")

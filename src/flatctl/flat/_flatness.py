@@ -134,9 +134,9 @@ def _singular_error(sys, hs, J, test) -> NotFlatError:
             return NotFlatError(f"{msg} Try flatctl.extend(sys, {u.name!r}) (dynamic "
                                 f"extension): with it, {what} = {test_ext}.")
     if blocked is not None:
-        name, exc = blocked
+        name, why = blocked
         return NotFlatError(f"{msg} Extending {name!r} (flatctl.extend) is the next step, but "
-                            f"then: {exc} flatness(..., reformulate=True) (the default; CLI: "
+                            f"then: {why} flatness(..., reformulate=True) (the default; CLI: "
                             "without --as-written) substitutes such an input and extends.")
     if live:
         return NotFlatError(f"{msg} Try flatctl.extend(sys, {live[0].name!r}) (dynamic "
@@ -304,7 +304,7 @@ class FlatnessResult:
         lines += [f"    {s} = {e}" for s, e in (*par.states.items(), *par.inputs.items())]
         if self.reformulation is not None:
             lines.append("  inputs as written:")
-            lines += [f"    {u} = {e}" for u, e in self.written_inputs().items()]
+            lines += [f"    {u} = {e}" for u, e in (self.written_inputs() or {}).items()]
         return "\n".join(lines)
 
     def to_control(self, *, direction: int | None = None,

@@ -284,7 +284,9 @@ def reformulate(sys: System, analyse: Callable[[System], object],
     ``extension_for(system, error)`` names the input whose dynamic extension regularizes
     a singular J (None when none does).
     """
-    current, subs, extended = sys, [], []
+    current = sys
+    subs: list = []
+    extended: list[str] = []
     last: Exception | None = None
     for _ in range(MAX_ROUNDS):
         try:

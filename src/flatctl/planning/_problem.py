@@ -198,11 +198,11 @@ def _discrete_horizon(sys: System, N, tf, method: str, obstacles) -> float:
                          "dx/dt) does not apply. Fix: the default method.")
     if isinstance(N, bool) or not isinstance(N, (int, np.integer)) or N < 2:
         return tf       # _check_scalars names it
-    horizon = N * sys.dt
+    horizon = N * float(sys.dt or 0.0)       # set (> 0) on every discrete model
     if tf is not None and abs(float(tf) - horizon) > 1e-9 * horizon:
         raise InputError(f"tf = {tf!r} s, but {sys.name!r} is a discrete-time model: its "
                          f"horizon is N steps of dt = {sys.dt:g} s, N = {N}: tf = {horizon:g}. "
-                         f"Fix: N = {float(tf) / sys.dt:g} steps (an integer), or leave tf "
+                         f"Fix: N = {float(tf) * N / horizon:g} steps (an integer), or leave tf "
                          "out.")
     return horizon
 

@@ -323,6 +323,7 @@ def _objectives(system: System, value: Mapping, where: str) -> dict:
 
 def _matrix(value: object, n: int, where: str) -> list:
     """A weight from TOML: n diagonal entries, or n rows of n numbers; checked."""
+    rows: list
     if isinstance(value, list) and value and all(isinstance(r, list) for r in value):
         rows = [[_plan_number(v, where) for v in r] for r in value]
     elif isinstance(value, list):

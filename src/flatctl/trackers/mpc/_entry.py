@@ -14,7 +14,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from ...compile import SolverEntry, rk4_function
+from ...compile import SolverEntry, plant_step
 from .._common import sample_times
 from ._solver import RES_TOL
 
@@ -48,7 +48,7 @@ def _rows(tracker: MPCTracker, n: int, seed: int):
     rows = tracker.reference_rows(None, times)
     rng = np.random.default_rng(seed)
     fn = tracker.vm_function        # CasADi's VM: independent of the emitter's C
-    step = rk4_function(tracker.system)
+    step = plant_step(tracker.system)
     X: list[np.ndarray] = []
     R: list[np.ndarray] = []
     M: list[np.ndarray] = []
@@ -78,7 +78,8 @@ def _doc(tracker: MPCTracker) -> tuple[str, ...]:
                   f"{solver.exit_mu!r} and the residuals <= {RES_TOL!r}; a QP not solved "
                   f"by then goes on, up to {solver.cap})")
     lines = [f"Nonlinear MPC of {law.system.name!r}: multiple shooting over N = {law.N} "
-             f"RK4 steps of dt = {law.dt!r} s,",
+             f"{'steps of the discrete model' if law.system.is_discrete else 'RK4 steps'} "
+             f"of dt = {law.dt!r} s,",
              f"{method}; each QP by a Riccati-based interior point, {iterations},",
              "then polished onto its active bounds (kept when it verifies).",
              f"  bounds: {bounds or 'none'}",

@@ -1,8 +1,9 @@
 """Nonlinear model predictive control of section 3.1 (optimization-based tracking) as data.
 
 At every sample t_k the tracker measures x and solves, over the next N steps of the
-discretized dynamics (the RK4 step of :func:`flatctl.compile.rk4_function`, held input,
-step dt -- multiple shooting: the states are variables too),
+discretized dynamics (:func:`flatctl.compile.plant_step`: the RK4 step of a continuous
+model with the input held over dt, the update x[k+1] = f(x[k], u[k]) of a discrete one at
+its own dt -- multiple shooting: the states are variables too),
 
     minimize    sum_{j<N} |x_j - x_d,j|_Q^2 + |u_j - u_d,j|_R^2 + |x_N - x_d,N|_P^2
     subject to  x_0 = x,  x_j+1 = F(x_j, u_j),  lo <= u_j <= hi,  lo <= x_j+1 <= hi,

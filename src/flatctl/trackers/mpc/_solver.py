@@ -5,7 +5,8 @@ One step of :class:`MPCTracker` (the problem is :class:`~flatctl.trackers.mpc.Pr
 
 1. **linearize** (SX): at the warm start z_bar (the last plan shifted by one step) with
    x_0 = x measured, A_j, B_j = the exact Jacobians of the RK4 step of
-   :func:`flatctl.compile.rk4_function` (the step planning and simulation use) and
+   :func:`flatctl.compile.plant_step` (the step planning and simulation use: RK4 of a
+   continuous model, the update of a discrete one) and
    c_j = F(x_bar_j, u_bar_j) - A_j x_bar_j - B_j u_bar_j; the cost is already quadratic, so
    Gauss-Newton's Hessian is exact: Q, R and the terminal P of the reference row;
 2. **solve the QP** by :class:`~flatctl.trackers.mpc.StageQP`: an interior start from
@@ -53,7 +54,7 @@ import casadi as ca
 import numpy as np
 
 from ..._c import IterativeStep
-from ...compile import rk4_function
+from ...compile import plant_step
 from ._polish import POLISH_ROUNDS, polish_function
 from ._problem import PredictiveLaw
 from ._qp import StageQP
@@ -177,7 +178,7 @@ def _linearize(law: PredictiveLaw, qp: StageQP, params) -> ca.Function:
     ud = [r[nx * (N + 1) + j * nu:nx * (N + 1) + (j + 1) * nu] for j in range(N)]
     P = ca.reshape(r[nx * (N + 1) + nu * N:], nx, nx)
     P = 0.5 * (P + P.T)
-    step = rk4_function(sys)
+    step = plant_step(sys)
     xv, uv = ca.SX.sym("xv", nx), ca.SX.sym("uv", nu)
     nxt = step(xv, uv, ca.DM(list(params)), law.dt)
     jac = ca.Function("flatctl_mpc_jac", [xv, uv], [ca.jacobian(nxt, xv), ca.jacobian(nxt, uv),
@@ -242,7 +243,7 @@ def build_solver(law: PredictiveLaw, plant_params, iterations: int, outer: int,
                  exit_mu: float | None, max_iterations: int = MAX_ITERATIONS) -> MPCSolver:
     """The solver of ``law`` for the plant parameters: the QP's structure from the RK4
     step's Jacobian (its constant entries built in), the pieces, the counts."""
-    step = rk4_function(law.system)
+    step = plant_step(law.system)
     xv, uv = ca.SX.sym("x", law.nx), ca.SX.sym("u", law.nu)
     nxt = step(xv, uv, ca.DM(list(plant_params)), law.dt)
     A_fixed, B_fixed = _fixed_entries(ca.jacobian(nxt, xv)), _fixed_entries(

@@ -26,7 +26,7 @@ import casadi as ca
 import numpy as np
 
 from ..._c import find_compiler
-from ...compile import busy_error, rk4_function
+from ...compile import busy_error, check_sample_time, plant_step
 from ...errors import (
     CallError,
     CodegenError,
@@ -128,7 +128,7 @@ class MPCTracker:
     #: a sweep's workers can build the tracker again (see :func:`flatctl.sim.sweep`).
     recipe: tuple | None = None
 
-    def __init__(self, sys: System, reference, Q, R, *, N: int, dt: float,
+    def __init__(self, sys: System, reference, Q, R, *, N: int, dt: float | None = None,
                  bounds: Mapping | None = None, method: str = "rti",
                  iterations: int = ITERATIONS, sqp_iterations: int = SQP_ITERATIONS,
                  terminal=None, outputs=None, params=None, backend: str = "auto",
@@ -159,6 +159,8 @@ class MPCTracker:
         if not isinstance(early_exit, (bool, np.bool_)):
             raise ModelError(f"early_exit must be True or False; got {early_exit!r}. Fix: "
                              "True (stop a QP once solved) or False (always `iterations`).")
+        if isinstance(sys, System):         # a discrete model predicts with its own dt
+            dt = check_sample_time(sys, dt, "mpc_tracker")
         self._law = predictive_law(sys, Q, R, N=N, dt=dt, bounds=bounds, outputs=outputs)
         self.system, self.trajectory, self.method = sys, reference, method
         self.dt, self.N = float(dt), int(N)
@@ -428,7 +430,7 @@ class MPCTracker:
         X, U = (np.array(a) for a in reference.at(ext[inside]))
         if inside.all():
             return X, U
-        step = rk4_function(self.system)
+        step = plant_step(self.system)
         x, u = reference.states[:, -1], reference.inputs[:, -1]
         t_prev, xs = reference.tf, []
         for t in ext[~inside]:
@@ -460,7 +462,7 @@ class MPCTracker:
                 f"{count}, bounds={b}, backend={self._backend!r})")
 
 
-def mpc_tracker(sys: System, reference, Q, R, *, N: int, dt: float,
+def mpc_tracker(sys: System, reference, Q, R, *, N: int, dt: float | None = None,
                 bounds: Mapping | None = None, method: str = "rti",
                 iterations: int = ITERATIONS, sqp_iterations: int = SQP_ITERATIONS,
                 terminal=None, outputs=None, params=None,
@@ -475,7 +477,8 @@ def mpc_tracker(sys: System, reference, Q, R, *, N: int, dt: float,
     Q, R : array_like
         Weights on x - x_d and u - u_d (matrices or diagonals).
     N : int
-        Horizon in steps; dt : float, the sample time (and the model's step).
+        Horizon in steps; dt : float, the sample time (and the model's step); a discrete
+        model's own dt when left out (any other is refused).
     bounds : mapping, optional
         ``{state or input: (lo, hi)}`` as constraints of every QP (states from x_1 on):
         the inputs' hard, the states' soft -- an exact L1 penalty of
