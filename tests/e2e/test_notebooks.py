@@ -101,7 +101,16 @@ def test_notebook_is_stored_executed_and_asserts_its_numbers(path):
     assert not leaked, leaked
 
 
-@pytest.mark.parametrize("path", NOTEBOOK_PATHS, ids=lambda p: p.stem)
+#: Re-executed in the default run: the chapter's first example (a smoke test of the kernel,
+#: the plots and the asserts). Every notebook is re-executed in the thorough tier (the
+#: flows they show are each tested once in tests/e2e; re-running all seven took ~95 s of
+#: the default run's CPU). The stored outputs of all seven are checked above, always.
+DEFAULT_RUN = ("01_pose_stabilization",)
+
+
+@pytest.mark.parametrize("path", [
+    pytest.param(p, marks=() if p.stem in DEFAULT_RUN else pytest.mark.thorough)
+    for p in NOTEBOOK_PATHS], ids=lambda p: p.stem)
 def test_notebook_runs(path, tmp_path):
     work = tmp_path / path.name
     shutil.copy(path, work)   # run in a scratch directory: the repository stays clean

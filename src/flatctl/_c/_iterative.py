@@ -406,6 +406,14 @@ class IterativeStep:
         return _native_loaded(_NativeKey(self.digest(), self))
 
 
+#: Flags of the in-process step's library. -O1, not -O2: on the 20-step MPC of the course
+#: (1.4 MB of straight-line C, two pieces of ~15 000 lines) gcc takes 8.2 s at -O1 and
+#: 13.7 s at -O2 (register allocation of the long pieces), and the step runs as fast
+#: (157 vs 156 us for a cold-start QP); -O0 builds in 2.3 s but runs 2.5x slower. The C
+#: written for users keeps their flags (codegen).
+NATIVE_FLAGS = ("-O1", "-std=c99")
+
+
 @dataclass(frozen=True)
 class _NativeKey:
     digest: str
@@ -415,7 +423,8 @@ class _NativeKey:
 @remember
 @functools.lru_cache(maxsize=16)
 def _native_loaded(key: _NativeKey) -> ca.Function:
-    path = build_shared(key.step.native_source(NATIVE_NAME), "flatctl_step")
+    path = build_shared(key.step.native_source(NATIVE_NAME), "flatctl_step",
+                        flags=NATIVE_FLAGS)
     return ca.external(NATIVE_NAME, str(path))
 
 
