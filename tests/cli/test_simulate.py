@@ -28,13 +28,20 @@ def test_a_run_of_a_few_steps_is_refused(capsys, argv, fragment):
 
 
 @pytest.mark.skipif(sys.platform == "win32", reason="SIGINT to a child needs POSIX signals")
+def _sigint_default():
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def test_ctrl_c_during_a_monte_carlo_prints_the_runs_finished():
     # the run says when its first runs are done (its progress on stderr); the signal goes
     # then, however long the import and the build took: no clock, no sleep
     proc = subprocess.Popen([sys.executable, "-m", "flatctl", "simulate", "pose",
                              "--monte-carlo", "1000000", "--seed", "1", "--json",
                              "--progress"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, bufsize=0)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, bufsize=0,
+                            # as in a terminal: SIGINT delivered, even when this test runs
+                            # in a background job (where SIGINT is ignored and inherited)
+                            preexec_fn=_sigint_default)
     try:
         seen = b""
         while b"monte carlo" not in seen:      # unbuffered: communicate() reads the rest
