@@ -471,3 +471,39 @@ def test_the_native_library_is_cached_on_disk():
     PoseController(k1=1.0, saturation="scale")    # other gains: the same library, from disk
     assert sorted(folder.glob("flatctl_pose_*")) == libs
     assert [p.stat().st_mtime_ns for p in libs] == stamps
+
+
+def test_a_cached_native_step_is_found_without_writing_its_c(cache, monkeypatch):
+    """The native step's library is keyed by the digest of its pieces and of the code that
+    writes C: a second build (a new process, here: the caches cleared) loads it from disk
+    without emitting the C again, and a change of the writer's code is a new key."""
+    from flatctl._c import _iterative
+    from flatctl.planning import plan
+    from flatctl.trackers import mpc_tracker
+
+    calls = []
+    real = _iterative.IterativeStep.native_source
+
+    def counting(self, name):
+        calls.append(name)
+        return real(self, name)
+
+    monkeypatch.setattr(_iterative.IterativeStep, "native_source", counting)
+    fc_sys = unicycle()
+    ref = plan(fc_sys, [0.0, 0.0, 0.0], [1.0, 0.5, 0.0], N=10, tf=4.0)
+    build = lambda: mpc_tracker(fc_sys, ref, [1, 1, 0.1], [0.1, 0.1], N=4, dt=0.4)
+    first = build()
+    assert first.backend == "c" and len(calls) == 1
+    libs = sorted((cache / "compiled").glob("flatctl_step_*.so"))
+    assert len(libs) == 1
+    clear_caches()
+    second = build()
+    assert second.backend == "c" and len(calls) == 1       # found on disk, no C written
+    row = first.reference_rows(None, [0.0])[0]
+    x0 = np.array([0.1, -0.1, 0.05])
+    assert np.array_equal(first.step(x0, row, 0.4), second.step(x0, row, 0.4))
+    clear_caches()
+    monkeypatch.setattr(_iterative, "_writer_tag", lambda: "another-writer")
+    build()
+    assert len(calls) == 2                                   # a new writer: a new library
+    assert len(sorted((cache / "compiled").glob("flatctl_step_*.so"))) == 2

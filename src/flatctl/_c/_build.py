@@ -29,7 +29,7 @@ import re
 import shutil
 import subprocess
 import tempfile
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import casadi as ca
@@ -216,8 +216,8 @@ def _build_into(folder: Path, library: Path, source: str, compiler: str,
         shutil.rmtree(tmp, ignore_errors=True)
 
 
-def build_shared(source: str, stem: str, *, compiler: str | None = None,
-                 flags: Sequence[str] = ("-O2", "-std=c99")) -> Path:
+def build_shared(source: str | Callable[[], str], stem: str, *, compiler: str | None = None,
+                 flags: Sequence[str] = ("-O2", "-std=c99"), key: str | None = None) -> Path:
     """Compile ``source`` into a shared library in :func:`cache_dir`, once.
 
     A cached library is returned only after the checks of :mod:`flatctl.compile._cache`
@@ -227,14 +227,20 @@ def build_shared(source: str, stem: str, *, compiler: str | None = None,
 
     Parameters
     ----------
-    source : str
-        A complete C translation unit.
+    source : str or callable
+        A complete C translation unit, or a function that writes it (called only when
+        the library must be built; then ``key`` is required).
     stem : str
         The start of the library file name.
     compiler : str, optional
         Default :func:`find_compiler`.
     flags : sequence of str
         Compiler flags; :data:`SHARED_FLAGS` are added.
+    key : str, optional
+        What identifies the source instead of its text (with the compiler, the flags and
+        CasADi's version): a digest of everything the source is written from, so that a
+        cached library is found without writing the C (see
+        :meth:`flatctl._c.IterativeStep.native`). Default: the source text itself.
 
     Returns
     -------
@@ -251,10 +257,15 @@ def build_shared(source: str, stem: str, *, compiler: str | None = None,
     if compiler is None:
         raise CodegenError("No C compiler found ($CC, cc, gcc). Fix: install gcc or set CC.")
     flags = (*flags, *SHARED_FLAGS)
+    if key is None and not isinstance(source, str):
+        raise CodegenError("build_shared: a source written on demand needs a key= that "
+                           "identifies it. Fix: pass key=<digest of what writes it>.")
+    identity = source if key is None else f"key:{key}"
     casadi_version = ca.__version__  # type: ignore[attr-defined]  # missing from CasADi's stubs
-    key = "\0".join((source, compiler, *flags, casadi_version)).encode()
+    full = "\0".join((str(identity), compiler, *flags, casadi_version)).encode()
     suffix = ".dll" if os.name == "nt" else ".so"
-    name = f"{stem}_{hashlib.sha256(key).hexdigest()[:20]}{suffix}"
+    name = f"{stem}_{hashlib.sha256(full).hexdigest()[:20]}{suffix}"
+    text: str | None = source if isinstance(source, str) else None
     with _cache.LOCK:
         folder = _cache.cache_folder()
         while True:
@@ -262,7 +273,9 @@ def build_shared(source: str, stem: str, *, compiler: str | None = None,
             if _cache.verified(library):
                 return library
             try:
-                _build_into(folder, library, source, compiler, flags, stem)
+                if text is None:
+                    text = source() if callable(source) else source
+                _build_into(folder, library, text, compiler, flags, stem)
                 return library
             except OSError as exc:      # the cache cannot be written: the private folder
                 fallback = _cache.fallback_for(folder, exc)

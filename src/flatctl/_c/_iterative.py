@@ -45,6 +45,7 @@ import functools
 import hashlib
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import casadi as ca
 
@@ -420,11 +421,24 @@ class _NativeKey:
     step: IterativeStep = field(compare=False, hash=False)
 
 
+@functools.lru_cache(maxsize=1)
+def _writer_tag() -> str:
+    """A digest of the code that writes the native step's C (this room's modules): a
+    cached library keyed by a step's digest is one this code wrote."""
+    digest = hashlib.sha256()
+    for path in sorted(Path(__file__).parent.glob("*.py")):
+        digest.update(path.name.encode() + b"\0" + path.read_bytes())
+    return digest.hexdigest()[:20]
+
+
 @remember
 @functools.lru_cache(maxsize=16)
 def _native_loaded(key: _NativeKey) -> ca.Function:
-    path = build_shared(key.step.native_source(NATIVE_NAME), "flatctl_step",
-                        flags=NATIVE_FLAGS)
+    # keyed by the pieces' digest and the emitter's own code: a library built before (by
+    # this or another process) is found without writing its C (1.3 s for the course's
+    # 20-step MPC, against 40 ms for the digest)
+    path = build_shared(lambda: key.step.native_source(NATIVE_NAME), "flatctl_step",
+                        flags=NATIVE_FLAGS, key=f"{key.digest}:{_writer_tag()}")
     return ca.external(NATIVE_NAME, str(path))
 
 
