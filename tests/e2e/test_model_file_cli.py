@@ -24,13 +24,19 @@ def test_the_tracker_families_follow_the_plan_from_the_command_line(capsys, tmp_
     # mismatch between the planner's collocation and the 0.1 s RK4 plant, well below 2 cm
     status, out, err = run_cli(capsys, "simulate", HOVER, "--law", law, "--Q", "10,10,1,1",
                                "--json")
+    assert status == 0, err
     data = json.loads(out)
     assert data["law"] == law and data["controller"] == f"{law}_tracker"
     assert data["steps"] == 75 and 0 < data["rms_error"] < 0.02
     assert data["final_heading_error"] is None  # the hovercraft has no heading
-    # the C of the same tracker equals its Python on random inputs (exit 0 = passed)
+
+@pytest.mark.parametrize("law", ["lqr", pytest.param("mpc", marks=pytest.mark.thorough)])
+def test_the_tracker_families_c_from_the_command_line(capsys, tmp_path, law):
+    # the C of the same tracker equals its Python on random inputs (exit 0 = passed); the
+    # MPC's (its C is the largest: 10 s of gcc) in the thorough tier, the MPC's CLI C is
+    # checked in the default run by tests/cli/test_trackers.py on a smaller model
     if find_compiler() is None:
-        pytest.skip("no C compiler: the C half of this test needs one")
+        pytest.skip("no C compiler: this test needs one")
     status, out, err = run_cli(capsys, "codegen", HOVER, "--law", law, "--Q", "10,10,1,1",
                                "--out", tmp_path / "c", "--check", "--json")
     assert status == 0, err

@@ -132,7 +132,15 @@ def _run_command(text: str) -> tuple[int, int, str, str]:
     return status, expected, out.getvalue(), err.getvalue()
 
 
-@pytest.mark.parametrize("section", RUNNABLE, ids=[s.title for s in RUNNABLE])
+#: Sections whose snippets run in the thorough tier only (CI runs them every time): the
+#: slowest two, whose flows the default run covers in tests/sim/test_sweep.py and
+#: tests/trackers (11-12 s each, mostly the MPC's build and its C).
+THOROUGH_SECTIONS = ("Sweeps", "Other trackers: time-varying LQR and MPC")
+
+
+@pytest.mark.parametrize("section", [
+    pytest.param(s, marks=pytest.mark.thorough if s.title in THOROUGH_SECTIONS else ())
+    for s in RUNNABLE], ids=[s.title for s in RUNNABLE])
 def test_every_snippet_of_the_section_runs(section, tmp_path, monkeypatch):
     if section.builds_c and find_compiler() is None:
         pytest.skip(f"README section {section.title!r} builds C and no C compiler exists")

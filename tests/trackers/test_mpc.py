@@ -243,9 +243,11 @@ def test_mpc_refuses_what_it_cannot_do(eu, course):
 
 
 @needs_cc
-@pytest.mark.parametrize(("early_exit", "bounds"), [(True, {"tau": (-4, 4)}),
-                                                    (False, {"tau": (-4, 4)}),
-                                                    (True, {}), (True, {"om": (-3, 5)})])
+@pytest.mark.parametrize(("early_exit", "bounds"), [
+    (True, {"tau": (-4, 4)}), (True, {"om": (-3, 5)}),
+    # the fixed count and the unbounded step: thorough tier (each builds another C)
+    pytest.param(False, {"tau": (-4, 4)}, marks=pytest.mark.thorough),
+    pytest.param(True, {}, marks=pytest.mark.thorough)])
 def test_mpc_c_equals_python_and_its_selftest_passes(pendulum, tmp_path, early_exit, bounds):
     sys, traj, _ = pendulum
     mpc = mpc_tracker(sys, traj, [10, 1], [0.1], N=10, dt=0.05, bounds=bounds,

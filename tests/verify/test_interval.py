@@ -9,6 +9,7 @@
 from __future__ import annotations
 
 import math
+import secrets
 import zlib
 from fractions import Fraction
 
@@ -21,7 +22,10 @@ from flatctl.symbolic import wrap_angle
 from flatctl.verify._interval import interval_eval, sign_at
 
 x, y = sp.symbols("x y", real=True)
-N_POINTS = 10_000
+#: Random boxes per function in the default run (a fixed seed per function), and in the
+#: thorough tier (fresh seeds, printed on a failure): python -m pytest -m thorough.
+N_POINTS = 2_000
+THOROUGH_POINTS = 10_000
 HALF_PI = math.pi / 2
 
 
@@ -44,12 +48,12 @@ def _box_around(rng, center, lo_lim=-math.inf, hi_lim=math.inf):
     return (lo, hi), point
 
 
-def _centers(rng, lo, hi, special=()):
+def _centers(rng, lo, hi, special=(), n=N_POINTS):
     """Uniform centers with a quarter drawn next to special (awkward) points."""
-    out = rng.uniform(lo, hi, N_POINTS)
+    out = rng.uniform(lo, hi, n)
     if special:
-        picks = rng.integers(0, len(special), N_POINTS // 4)
-        out[: N_POINTS // 4] = np.array(special)[picks] * (1 + rng.normal(0, 1e-14, picks.size))
+        picks = rng.integers(0, len(special), n // 4)
+        out[: n // 4] = np.array(special)[picks] * (1 + rng.normal(0, 1e-14, picks.size))
     return out
 
 
@@ -102,6 +106,19 @@ UNARY = [
 def test_enclosures_contain_the_true_value(name, expr, ref, span, special, lims):
     rng = np.random.default_rng(zlib.crc32(name.encode()))
     _check_unary(expr, ref, _centers(rng, *span, special), **lims)
+
+
+@pytest.mark.thorough
+@pytest.mark.parametrize("name, expr, ref, span, special, lims", UNARY,
+                         ids=[u[0] for u in UNARY])
+def test_enclosures_contain_the_true_value_thoroughly(name, expr, ref, span, special, lims):
+    seed = secrets.randbits(32)
+    rng = np.random.default_rng(seed)
+    try:
+        _check_unary(expr, ref, _centers(rng, *span, special, n=THOROUGH_POINTS), seed=seed,
+                     **lims)
+    except AssertionError as exc:
+        raise AssertionError(f"seed {seed}: {exc}") from exc
 
 
 def test_tan_encloses_away_from_poles_and_refuses_poles():
