@@ -305,3 +305,58 @@ def break_command(monkeypatch, command: str, message: str) -> None:
         return parser
 
     monkeypatch.setattr(cli_main, "build_parser", patched)
+
+
+# A cart with viscous damping and a force bound: one flat output p (no x, y).
+CART_DAMPER_MODEL = """\
+name = "cart-damper"
+states = ["p", "v"]
+inputs = ["F"]
+positive = ["m", "b"]
+
+[parameters]
+m = 1.5
+b = 0.4
+
+[dynamics]
+p = "v"
+v = "(F - b*v)/m"
+
+[flatness]
+outputs = ["p"]
+
+[plan]
+x0 = [0, 0]
+xf = [2, 0]
+bounds = {F = [-1, 1]}
+tf = 5
+"""
+
+
+# A torque-driven damped pendulum with its parameter values (both trackers' model).
+TORQUE_PENDULUM_MODEL = """
+name = "torque-pendulum"
+states = ["th", "om"]
+inputs = ["tau"]
+positive = ["g", "b"]
+
+[parameters]
+g = 9.81
+b = 0.2
+
+[units]
+th = "rad"
+om = "rad/s"
+tau = "1/s^2"
+
+[dynamics]
+th = "om"
+om = "-g*sin(th) - b*om + tau"
+
+[plan]
+x0 = [0, 0]
+xf = {th = 1.5, om = 0}
+bounds = {tau = [-12, 12]}
+N = 40
+tf = 3.0
+"""

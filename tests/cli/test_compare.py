@@ -9,31 +9,9 @@ import math
 
 from flatctl.cli import main
 
-from _support import EXAMPLES, run_cli
+from _support import CART_DAMPER_MODEL, EXAMPLES, run_cli
 
-CART = """\
-name = "cart-damper"
-states = ["p", "v"]
-inputs = ["F"]
-positive = ["m", "b"]
-
-[parameters]
-m = 1.5
-b = 0.4
-
-[dynamics]
-p = "v"
-v = "(F - b*v)/m"
-
-[flatness]
-outputs = ["p"]
-
-[plan]
-x0 = [0, 0]
-xf = [2, 0]
-bounds = {F = [-1, 1]}
-tf = 5
-"""
+CART = CART_DAMPER_MODEL
 
 
 def test_compare_scores_a_model_on_its_flat_outputs(capsys, tmp_path):

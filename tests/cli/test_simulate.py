@@ -14,7 +14,7 @@ import pytest
 
 from flatctl.sim import MAX_RESULT_BYTES, monte_carlo_bytes
 
-from _support import EXAMPLES, rk4_step, run_cli
+from _support import CART_DAMPER_MODEL, EXAMPLES, rk4_step, run_cli
 
 
 @pytest.mark.parametrize("argv, fragment", [
@@ -96,29 +96,7 @@ def test_the_start_at_the_goal_warns(capsys):
     assert status == 0 and "the start --x0 1,2,0 is the goal" in err
 
 
-CART = """\
-name = "cart-damper"
-states = ["p", "v"]
-inputs = ["F"]
-positive = ["m", "b"]
-
-[parameters]
-m = 1.5
-b = 0.4
-
-[dynamics]
-p = "v"
-v = "(F - b*v)/m"
-
-[flatness]
-outputs = ["p"]
-
-[plan]
-x0 = [0, 0]
-xf = [2, 0]
-bounds = {F = [-1, 1]}
-tf = 5
-"""
+CART = CART_DAMPER_MODEL
 
 
 def test_a_tracker_off_the_plans_grid_is_told_the_plans_step(capsys, tmp_path):

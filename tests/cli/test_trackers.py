@@ -11,7 +11,7 @@ import pytest
 
 from flatctl.cli import main
 
-from _support import run_cli
+from _support import CART_DAMPER_MODEL, run_cli
 
 #: A double integrator whose plan bounds a state (the speeds) as well as the inputs.
 DI2 = """
@@ -108,29 +108,7 @@ def test_flatctl_codegen_builds_the_mpc_for_its_dt(tmp_path, capsys):
     assert "--iterations does not apply" in capsys.readouterr().err
 
 
-CART = """\
-name = "cart-damper"
-states = ["p", "v"]
-inputs = ["F"]
-positive = ["m", "b"]
-
-[parameters]
-m = 1.5
-b = 0.4
-
-[dynamics]
-p = "v"
-v = "(F - b*v)/m"
-
-[flatness]
-outputs = ["p"]
-
-[plan]
-x0 = [0, 0]
-xf = [2, 0]
-bounds = {F = [-1, 1]}
-tf = 5
-"""
+CART = CART_DAMPER_MODEL
 
 
 @pytest.mark.parametrize("command", ["simulate", "sweep"])

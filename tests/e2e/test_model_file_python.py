@@ -13,32 +13,9 @@ from flatctl.sim import simulate
 from flatctl.symbolic import loads_model
 from flatctl.trackers import lqr_tracker, mpc_tracker
 
-PENDULUM = """
-name = "torque-pendulum"
-states = ["th", "om"]
-inputs = ["tau"]
-positive = ["g", "b"]
+from _support import TORQUE_PENDULUM_MODEL
 
-[parameters]
-g = 9.81
-b = 0.2
-
-[units]
-th = "rad"
-om = "rad/s"
-tau = "1/s^2"
-
-[dynamics]
-th = "om"
-om = "-g*sin(th) - b*om + tau"
-
-[plan]
-x0 = [0, 0]
-xf = {th = 1.5, om = 0}
-bounds = {tau = [-12, 12]}
-N = 40
-tf = 3.0
-"""
+PENDULUM = TORQUE_PENDULUM_MODEL
 
 
 @pytest.fixture(scope="module")

@@ -26,6 +26,8 @@ from flatctl.symbolic import loads_model
 from flatctl.trackers import lqr_tracker, mpc_tracker
 from flatctl.trackers.mpc import EXIT_MU, MU_TOL, POLISH_ROUNDS, RES_TOL, STAT_TOL
 
+from _support import TORQUE_PENDULUM_MODEL
+
 #: The issue's problem: weights, bounds, sample time, noise of the course.
 Q, R = [10.0, 10.0, 1.0, 1.0], [1.0, 1.0]
 BOUNDS = {"a": (-0.5, 0.5), "omega": (-1.0, 1.0)}
@@ -38,32 +40,7 @@ EPS, FIRST_ORDER_RTOL = 1e-4, 2e-3
 
 needs_cc = pytest.mark.skipif(find_compiler() is None, reason="no C compiler on this machine")
 
-PENDULUM = """
-name = "torque-pendulum"
-states = ["th", "om"]
-inputs = ["tau"]
-positive = ["g", "b"]
-
-[parameters]
-g = 9.81
-b = 0.2
-
-[units]
-th = "rad"
-om = "rad/s"
-tau = "1/s^2"
-
-[dynamics]
-th = "om"
-om = "-g*sin(th) - b*om + tau"
-
-[plan]
-x0 = [0, 0]
-xf = {th = 1.5, om = 0}
-bounds = {tau = [-12, 12]}
-N = 40
-tf = 3.0
-"""
+PENDULUM = TORQUE_PENDULUM_MODEL
 
 
 @pytest.fixture(scope="module")

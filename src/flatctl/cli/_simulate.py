@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import ControllerFallbackWarning
+from ..symbolic import System
 from ._common import (
     EXIT_FAILED,
     EXIT_OK,
@@ -75,7 +76,7 @@ _REASONS = {
 }
 
 
-def _kind(args) -> tuple[str, object, object]:
+def _kind(args) -> tuple[str, System | None, object]:
     """(kind, system, model): kind in pose, track, lyapunov, tracker."""
     if args.target in ("pose", "track"):
         return args.target, None, None
@@ -397,10 +398,10 @@ def cmd_simulate(args) -> int:
     if args.noise is not None and not (math.isfinite(args.noise) and args.noise >= 0):
         raise UsageError(f"--noise must be a standard deviation >= 0; got {args.noise}.")
     args.noise = args.noise or 0.0
-    if getattr(sys_, "is_discrete", False):    # a discrete model steps by its own dt
-        name, sample = getattr(sys_, "name", "?"), float(getattr(sys_, "dt", 0.0))
+    if sys_ is not None and sys_.is_discrete:     # a discrete model steps by its own dt
+        sample = float(sys_.dt or 0.0)            # set (> 0) on every discrete model
         if args.dt is not None and abs(args.dt - sample) > 1e-12 * sample:
-            raise UsageError(f"--dt {args.dt:g}: {name!r} is a discrete-time model with "
+            raise UsageError(f"--dt {args.dt:g}: {sys_.name!r} is a discrete-time model with "
                              f"the sample time dt = {sample:g} s. Fix: drop --dt (or --dt "
                              f"{sample:g}).")
         args.dt = sample
