@@ -32,7 +32,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from ..errors import InputError, ModelError, SolveError
+from ..errors import ModelError, SolveError
 from ..symbolic import System, integrator_inputs, integrator_states, planar_structure
 from ._problem import OCPProblem, check_boundary
 from ._guesses import fill_ends, guess_directions, straight_line_guess
@@ -176,6 +176,10 @@ class Planner:
                  terminal_constraints: Mapping | None = None,
                  xf_bounds: Mapping | None = None, xf_weight: Mapping | None = None,
                  substeps: int | None = None, integration_tol: float | None = 1e-6):
+        if method == "flat":
+            raise ModelError("method 'flat' plans in the flat outputs' basis, which is "
+                             "FlatPlanner's. Fix: FlatPlanner(sys, outputs=('x', 'y'), "
+                             "tf=...), or method 'multiple-shooting' / 'collocation'.")
         self.problem = OCPProblem.create(
             sys, bounds=bounds, N=N, tf=tf, time_weight=time_weight, R=R, obstacles=obstacles,
             method=method, params=params, obstacle_margin=obstacle_margin, cost=cost,
@@ -313,9 +317,9 @@ class Planner:
         problem = self.problem.with_boundary(x0v, xfv)
         p = self._parameters(x0v, xfv)
         lbg, ubg = self._constraint_bounds(x0v, xfv)
-        self._bx = self._input_ends(u0, uf)
         problem = problem.with_inputs(*(self._end_values(v, w) for v, w in
-                                        ((u0, "u0"), (uf, "uf"))))
+                                        ((u0, "u0"), (uf, "uf"))))   # checks the bounds
+        self._bx = self._input_ends(u0, uf)
         start, attempts = time.perf_counter(), []
         if warm and guess is None and self._last is not None:
             attempts.append(self._run("warm", self.warm_solver, self._last.w, p, lbg, ubg,
@@ -362,18 +366,14 @@ class Planner:
         return {n: float(a) for n, a in zip(names, v) if not np.isnan(a)}
 
     def _input_ends(self, u0, uf) -> tuple[np.ndarray, np.ndarray]:
-        """lbx, ubx with the first and last held inputs pinned to u0, uf (checked
-        against the input bounds)."""
+        """lbx, ubx with the first and last held inputs pinned to u0, uf (in the input
+        bounds: :meth:`OCPProblem.with_inputs` checked them)."""
         lbx, ubx = self._lbx.copy(), self._ubx.copy()
         lay, sys = self.layout, self.problem.system
         n, m, N = sys.nstates, sys.ninputs, lay.N
         for value, what, k in ((u0, "u0", 0), (uf, "uf", N - 1)):
             for name, a in (self._end_values(value, what) or {}).items():
                 i = n * (N + 1) + m * k + sys.input_names.index(name)
-                if not lbx[i] <= a <= ubx[i]:
-                    raise InputError(f"{what}[{name!r}] = {a} lies outside its bounds "
-                                     f"({lbx[i]}, {ubx[i]}). Fix: change {what} or the "
-                                     "bounds.")
                 lbx[i] = ubx[i] = a
         return lbx, ubx
 

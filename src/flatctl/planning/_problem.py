@@ -182,7 +182,7 @@ def _check_scalars(N, tf, time_weight, method, margin) -> tuple:
     if weight < 0 or (tf is None and weight == 0):
         raise InputError(f"time_weight must be >= 0, and > 0 when tf is free (otherwise the "
                          f"cost falls as tf grows without end); got {time_weight!r}.")
-    if method not in METHODS:
+    if method not in (*METHODS, "flat"):      # "flat": FlatPlanner's own problems
         raise InputError(f"method must be one of {METHODS}; got {method!r}.")
     margin = _finite(margin, "obstacle_margin", "give a margin >= 0")
     if margin < 0:
@@ -321,7 +321,14 @@ class OCPProblem:
         return replace(self, x0=fixed(x0v), xf=fixed(xfv))
 
     def with_inputs(self, u0: Mapping | None, uf: Mapping | None) -> OCPProblem:
-        """This problem with the inputs at the ends (by name, or None)."""
+        """This problem with the inputs at the ends (by name, or None), after checking
+        them against the input bounds."""
+        for what, given in (("u0", u0), ("uf", uf)):
+            for name, a in (given or {}).items():
+                lo, hi = self.bounds.get(name, (-np.inf, np.inf))
+                if not lo <= a <= hi:
+                    raise InputError(f"{what}[{name!r}] = {a} lies outside its bounds "
+                                     f"({lo}, {hi}). Fix: change {what} or the bounds.")
         return replace(self, u0=u0, uf=uf)
 
     def _check_endpoint(self, which: str, v: np.ndarray) -> None:

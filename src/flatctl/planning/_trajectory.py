@@ -32,10 +32,11 @@ from ..compile import casadi_function, hermite_function, rk4_function
 from ..errors import InputError, ModelError
 from ..flat import flatness as flatness_of
 from ..symbolic import System, html_table, short
+from ._flatcurve import FlatCurve
 
 __all__ = ["Trajectory", "flat_outputs"]
 
-_INTERPOLATIONS = ("rk4", "hermite", "discrete")
+_INTERPOLATIONS = ("rk4", "hermite", "discrete", "flat")
 #: Most RK4 substeps per interval a trajectory (and the planner) uses.
 MAX_SUBSTEPS = 64
 
@@ -142,9 +143,10 @@ class Trajectory:
         The problem description that produced it (:class:`flatctl.planning.OCPProblem`).
     params : ndarray
         Values of the system parameters, in ``system.parameters`` order.
-    interpolation : {"rk4", "hermite", "discrete"}
+    interpolation : {"rk4", "hermite", "discrete", "flat"}
         The interpolant consistent with the transcription (``"discrete"``: a
-        discrete-time model's samples, each held until the next).
+        discrete-time model's samples, each held until the next; ``"flat"``: the
+        planned curve of the flat outputs, exact at every time, its inputs continuous).
     substeps : int
         RK4 steps per interval of the ``"rk4"`` interpolant (the planner's multiple
         shooting substeps; 1 by default).
@@ -168,6 +170,8 @@ class Trajectory:
     params: np.ndarray = field(default_factory=lambda: np.zeros(0))
     interpolation: str = "rk4"
     substeps: int = 1
+    #: the curve of a flat plan (:class:`~flatctl.planning.FlatPlanner`); None otherwise
+    curve: FlatCurve | None = None
 
     def __post_init__(self):
         if not isinstance(self.system, System):
@@ -199,6 +203,10 @@ class Trajectory:
             raise InputError(f"Trajectory.substeps must be an integer from 1 to "
                              f"{MAX_SUBSTEPS}; got {self.substeps!r}.")
         put("substeps", int(self.substeps))
+        if (self.interpolation == "flat") != isinstance(self.curve, FlatCurve):
+            raise InputError("Trajectory.interpolation 'flat' goes with its FlatCurve "
+                             "(curve=...), and a curve with interpolation 'flat'. Fix: the "
+                             "trajectory of FlatPlanner.solve, or another interpolation.")
         put("cost", float(self.cost))
         put("stats", types.MappingProxyType(dict(self.stats)))
 
@@ -241,7 +249,9 @@ class Trajectory:
         s, h = np.maximum(tt - times[k], 0.0), times[k + 1] - times[k]
         xk, uk = self.states[:, k], self.inputs[:, k]
         p = self.params.reshape(-1, 1)
-        if self.interpolation == "discrete":      # the sample held until the next
+        if self.curve is not None:          # the flat plan: exact everywhere
+            x, uk = self.curve.evaluate(tt)
+        elif self.interpolation == "discrete":      # the sample held until the next
             x = xk
         elif self.interpolation == "rk4":
             x = rk4_function(self.system, self.substeps)(xk, uk, p, s[None, :])
@@ -373,6 +383,8 @@ class Trajectory:
         }
         if hasattr(self.problem, "to_json"):
             out["problem"] = self.problem.to_json()
+        if self.curve is not None:
+            out["curve"] = self.curve.to_json()
         return out
 
     @classmethod
@@ -449,11 +461,14 @@ class Trajectory:
                              "the output of flatctl plan --json.")
         stats = {k: data[k] for k in ("status", "iterations") if k in data}
         cost = data.get("cost")
+        interpolation = str(data.get("interpolation", "rk4"))
+        curve = FlatCurve.from_json(data.get("curve"), system, arrays[3]) \
+            if interpolation == "flat" else None
         return cls(system, arrays[0], arrays[1], arrays[2],
                    cost=float(cost) if isinstance(cost, (int, float)) else float("nan"),
                    stats=stats, params=arrays[3],
-                   interpolation=str(data.get("interpolation", "rk4")),
-                   substeps=_document_substeps(data.get("substeps", 1)))
+                   interpolation=interpolation,
+                   substeps=_document_substeps(data.get("substeps", 1)), curve=curve)
 
     def to_control(self):
         """The trajectory as ``control.TimeResponseData``: ``time``, the states as outputs

@@ -24,6 +24,8 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass
 
+from functools import lru_cache
+
 import numpy as np
 import sympy as sp
 
@@ -147,11 +149,21 @@ def check_reference(value, names: tuple[str, ...], what: str) -> np.ndarray:
     return arr
 
 
+@lru_cache(maxsize=1024)
+def _rational(value: float) -> sp.Rational:
+    """``nsimplify(value, rational=True)`` (0.1 -> 1/10), once per value: it costs about
+    1 ms a number, and weights repeat (0, 0.1, 1, 10)."""
+    return sp.Integer(0) if value == 0 else sp.nsimplify(value, rational=True)
+
+
 def _quadratic(vec, W: np.ndarray, ref: np.ndarray) -> sp.Expr:
-    e = [v - sp.nsimplify(float(r), rational=True) for v, r in zip(vec, ref)]
-    Wr = sp.Matrix(W.shape[0], W.shape[1],
-                   lambda i, j: sp.nsimplify(float(W[i, j]), rational=True))
-    return sp.expand((sp.Matrix(e).T * Wr * sp.Matrix(e))[0, 0])
+    e = [v - _rational(float(r)) for v, r in zip(vec, ref)]
+    out = sp.Integer(0)
+    for i in range(W.shape[0]):
+        for j in range(W.shape[1]):
+            if W[i, j] != 0:
+                out += _rational(float(W[i, j])) * e[i] * e[j]
+    return sp.expand(out)
 
 
 def terminal_weight(sys: System, P_f) -> np.ndarray | None:

@@ -1,0 +1,122 @@
+"""The numerical pieces of :class:`~flatctl.planning.FlatPlanner`'s sequential QP.
+
+Clenshaw-Curtis quadrature, CasADi functions mapped over many nodes (built once), a cost
+term with its derivatives, the QP step by DAQP inside a trust region, the convexified
+Hessian, a feasibility-restoration step and the l1 violation. Nothing here knows the
+planner's problem; see :mod:`flatctl.planning._flat` for the method.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import daqp
+import numpy as np
+
+from ..errors import SolveError
+
+__all__ = ["CostTerm", "clenshaw_curtis", "convexify", "mapped", "qp_step", "restore_step",
+           "violation"]
+
+
+def clenshaw_curtis(K: int) -> tuple[np.ndarray, np.ndarray]:
+    """Nodes tau_k = -cos(pi k / K), k = 0..K, on [-1, 1] and their Clenshaw-Curtis
+    weights (exact for polynomials of degree K)."""
+    k = np.arange(K + 1)
+    theta = np.pi * k / K
+    w = np.ones(K + 1)
+    for j in range(1, K // 2 + 1):
+        b = 1.0 if 2 * j == K else 2.0
+        w -= b * np.cos(2 * j * theta) / (4 * j * j - 1)
+    w *= np.where((k == 0) | (k == K), 1.0, 2.0) / K
+    return -np.cos(theta), w
+
+
+_MAPPED: dict = {}
+
+
+def mapped(fn: ca.Function, K: int) -> ca.Function:
+    """``fn.map(K)``, built once per function and K."""
+    key = (id(fn), K)
+    out = _MAPPED.get(key)
+    if out is None or out[0] is not fn:
+        if len(_MAPPED) > 256:
+            _MAPPED.clear()
+        out = _MAPPED[key] = (fn, fn.map(K))
+    return out[1]
+
+
+class CostTerm:
+    """A running or terminal cost and its derivatives in (x, u) at many nodes."""
+
+    def __init__(self, name, fn: ca.Function, nin: int):
+        args = [ca.SX.sym(f"a{i}", fn.size1_in(i)) for i in range(fn.n_in())]
+        z = ca.vertcat(*args[:nin])
+        value = fn(*args)
+        grad, hess = ca.gradient(value, z), ca.hessian(value, z)[0]
+        self.fn = ca.Function(name, args, [value, grad, hess])
+
+    def __call__(self, K: int, *args):
+        v, g, h = mapped(self.fn, K)(*args)
+        nz = g.shape[0]
+        H = h.full().reshape(nz, K, nz).transpose(1, 0, 2)
+        return v.full().ravel(), g.full().T, H
+
+
+def violation(v, lo, hi) -> float:
+    """The l1 excess of values v over [lo, hi] (inf when any is not finite)."""
+    if not np.all(np.isfinite(v)):
+        return np.inf
+    return float(np.sum(np.maximum(lo - v, 0.0)) + np.sum(np.maximum(v - hi, 0.0)))
+
+# ------------------------------------------------------------ solving
+
+
+def restore_step(c, v, lo, hi, A, radius) -> np.ndarray:
+    """A feasibility-restoration step where the QP's linearized constraints are
+    infeasible: the least-norm Gauss-Newton step on the violated rows (r = the
+    excess of each over its nearer side), half of it, inside the trust region."""
+    r = np.where(v < lo, v - lo, np.where(v > hi, v - hi, 0.0))
+    rows = np.flatnonzero(r)
+    if rows.size == 0:
+        return c
+    Av = A[rows]
+    step = -Av.T @ np.linalg.solve(Av @ Av.T + 1e-12 * np.eye(rows.size), r[rows])
+    step *= min(0.5, float(np.min(radius / np.maximum(np.abs(step), 1e-300))))
+    return c + step
+
+def convexify(H, Aeq) -> np.ndarray:
+    """A positive definite Hessian for the QP with the same solution where the
+    reduced Hessian is positive definite: H + rho A' A over the equalities and the
+    last QP's active inequalities (constant on their plane: the curvature of an active
+    bound makes the Lagrangian's Hessian indefinite off that plane), then
+    eigenvalues below 1e-10 of the largest raised to it."""
+    H = 0.5 * (H + H.T)
+    scale = max(1.0, float(np.max(np.abs(np.diag(H)))))
+    AtA = Aeq.T @ Aeq if Aeq.shape[0] else None
+    unit = 0.0 if AtA is None else scale / max(float(np.max(np.diag(AtA))), 1e-300)
+    for factor in ((1.0, 1e2, 1e4) if AtA is not None else (0.0,)):
+        trial = H if AtA is None else H + factor * unit * AtA
+        try:
+            np.linalg.cholesky(trial)     # positive definite: the usual case
+            return trial
+        except np.linalg.LinAlgError:
+            continue
+    lam, vec = np.linalg.eigh(trial)
+    floor = 1e-10 * max(float(lam[-1]), 1.0)
+    return (vec * np.maximum(np.abs(lam), floor)) @ vec.T
+
+
+def qp_step(name: str, H, g, A, lo, hi, eq, radius):
+    """The QP step within the box |d| <= radius (DAQP's simple bounds) and the
+    multipliers of the rows of A."""
+    sense = np.concatenate([np.zeros(radius.size), np.where(eq, 5, 0)]).astype(np.int32)
+    lo = np.concatenate([-radius, np.where(np.isfinite(lo), lo, -1e30)])
+    hi = np.concatenate([radius, np.where(np.isfinite(hi), hi, 1e30)])
+    x, _, flag, info = daqp.solve(H, g, A, hi, lo, sense, primal_tol=1e-12)
+    if flag < 1:
+        raise SolveError(f"The flat plan of {name!r}: a QP step failed "
+                         f"(DAQP exit flag {flag}: the linearized constraints are "
+                         "infeasible). Fix: check that x0, xf, u0, uf and the bounds "
+                         "agree, or a higher degree.", status="qp failed",
+                         stats={"daqp_flag": int(flag)})
+    return np.asarray(x, dtype=float), np.asarray(info["lam"], dtype=float)[radius.size:]
