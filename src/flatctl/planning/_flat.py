@@ -62,6 +62,7 @@ from ._flatcurve import (
     basis_matrices,
     first_curve,
     flag_chain,
+    flags,
     flat_maps,
 )
 from ._problem import OCPProblem, check_boundary
@@ -86,6 +87,34 @@ SINGULAR_TOL = 1e-6
 #: The fine grid for the inequality check: this many points per node interval.
 FINE = 20
 _MAX_REFINEMENTS = 8
+
+
+def _quadratic_form(L, syms) -> tuple[np.ndarray, float, np.ndarray] | None:
+    """(b, c0, H) with L = z'Hz/2 + b'z + c0 in z = syms, when L is a polynomial of
+    degree <= 2 with numeric coefficients (the quadratic shorthand's costs): evaluated in
+    numpy then, with no CasADi call; None otherwise."""
+    import sympy as sp
+
+    try:
+        poly = sp.Poly(L, *syms)
+    except sp.PolynomialError:
+        return None
+    if poly.total_degree() > 2 or not all(c.is_number for c in poly.coeffs()):
+        return None
+    k = len(syms)
+    H, b, c0 = np.zeros((k, k)), np.zeros(k), 0.0
+    for powers, coef in poly.terms():
+        value, idx = float(coef), [i for i, e in enumerate(powers) for _ in range(e)]
+        if not idx:
+            c0 = value
+        elif len(idx) == 1:
+            b[idx[0]] += value
+        elif idx[0] == idx[1]:
+            H[idx[0], idx[0]] += 2 * value
+        else:
+            H[idx[0], idx[1]] += value
+            H[idx[1], idx[0]] += value
+    return b, c0, H
 
 
 class FlatPlanner:
@@ -186,7 +215,10 @@ class FlatPlanner:
         n, m = W.nstates, W.ninputs
         self._nxu = n + m
         tgroup, fgroup = _time_group(W, TIME), _time_group(W, FINAL_TIME)
-        self._running = None if pb.cost is None else CostTerm(
+        self._quadratic = _quadratic_form(pb.cost, (*W.states, *W.inputs)) if \
+            pb.cost is not None else (np.zeros(n + m), 0.0, np.block(
+                [[np.zeros((n, n)), np.zeros((n, m))], [np.zeros((m, n)), 2 * pb.R]]))
+        self._running = None if self._quadratic is not None else CostTerm(
             "flat_running", _path_function(W, [pb.cost]), 2)
         self._terminal = None if pb.terminal_cost is None else CostTerm(
             "flat_terminal", _terminal_function(W, [pb.terminal_cost]), 1)
@@ -236,15 +268,16 @@ class FlatPlanner:
         P = np.tile(self._p.reshape(-1, 1), (1, K))
         if not derivatives:
             return self.maps.value_numpy(F, self._p), None, None
-        z, jnz, hnz = mapped(self.maps.derivatives, K)(F, P)
+        out = mapped(self.maps.derivatives, K)(F, P).full()
         nxu, nf = self._nxu, self.maps.nflag
+        nj = self.maps.jacobian_pattern[0].size
         J = np.zeros((K, nxu, nf))
         rows, cols = self.maps.jacobian_pattern
-        J[:, rows, cols] = jnz.full().T
+        J[:, rows, cols] = out[nxu:nxu + nj].T
         H = np.zeros((K, nxu, nf, nf))
         rows, cols = self.maps.hessian_pattern
-        H[:, rows // nf, rows % nf, cols] = hnz.full().T
-        return z.full(), J, H
+        H[:, rows // nf, rows % nf, cols] = out[nxu + nj:].T
+        return out[:nxu], J, H
 
     def _objective(self, c, G, need_derivatives: bool, curvature=None, values=None):
         """f, and with derivatives the gradient and the convexified Hessian in c.
@@ -262,12 +295,11 @@ class FlatPlanner:
         if not np.all(np.isfinite(z)):
             return np.inf, None, None
         X, U = z[:n], z[n:]
-        if self._running is None:
-            R = pb.R
-            lv = np.einsum("ik,ij,jk->k", U, R, U)
-            lg = np.vstack([np.zeros((n, K)), 2 * R @ U]).T
-            lh = np.zeros((K, self._nxu, self._nxu))
-            lh[:, n:, n:] = 2 * R
+        if self._quadratic is not None:    # L = z'Hz/2 + b'z + c0 (the default, Q/R)
+            b, c0, Hq = self._quadratic
+            lg = (Hq @ z + b[:, None]).T
+            lv = 0.5 * np.einsum("kz,zk->k", lg + b[None, :], z) + c0
+            lh = np.broadcast_to(Hq, (K, self._nxu, self._nxu))
         else:
             args = [X, U, np.tile(self._p.reshape(-1, 1), (1, K))]
             args.append(self._t[None, :] if self._tg else np.zeros((0, K)))
@@ -305,59 +337,74 @@ class FlatPlanner:
             Hc = Hc + (Gx.transpose(0, 2, 1) @ Mx @ Gx).sum(axis=0)
         return f, g, Hc
 
+    def _entry_rows(self, K: int):
+        """The rows that bound single entries of (x, u) at single nodes: (node, entry,
+        lower, upper, is_equality) arrays -- the boundary conditions, the final box and
+        the bounds at every node (backed off by the margin) -- built once per node set."""
+        key = (K, self._margin)
+        if getattr(self, "_entry_key", None) == key:
+            return self._entry_cache
+        n, last, m = self.maps.system.nstates, self.nodes, self._margin
+        node, entry, lo, hi, eq = [], [], [], [], []
+
+        def add(k, i, a, b, is_eq):
+            node.append(k)
+            entry.append(i)
+            lo.append(a)
+            hi.append(b)
+            eq.append(is_eq)
+
+        for vec, k, shift in ((self._x0, 0, 0), (self._xf_hard, last, 0), (self._u0, 0, n),
+                              (self._uf, last, n)):
+            for e in np.flatnonzero(~np.isnan(vec)):
+                add(k, shift + e, vec[e], vec[e], True)
+        for i, a, b in self._xf_box:
+            add(last, i, a, b, False)
+        for i, a, b in self._boxes:
+            for k in range(K):
+                add(k, i, a + m, b - m, False)
+        self._entry_key = key
+        self._entry_cache = (np.array(node, dtype=np.intp), np.array(entry, dtype=np.intp),
+                             np.array(lo, dtype=float), np.array(hi, dtype=float),
+                             np.array(eq, dtype=bool))
+        return self._entry_cache
+
     def _constraints(self, c, G, need_jacobian: bool, values=None):
         """Rows (value, lower, upper, is_equality, jacobian) of every constraint at the
-        coefficients ``c``, G over all constraint nodes (the quadrature nodes first);
-        ``self._where`` records the (node, entry of (x, u)) a row constrains, if one."""
+        coefficients ``c``, G over all constraint nodes (the quadrature nodes first): the
+        entry rows of :meth:`_entry_rows` first, then the path and terminal constraints."""
         n = self.maps.system.nstates
         z, J, _ = self._values(c, G, need_jacobian) if values is None else values
         K = z.shape[1]
         A: Any = J @ G if need_jacobian else None
-        last = self.nodes          # the node at tf
-        vals, lo, hi, eq, rows, where = [], [], [], [], [], []
-
-        def add(v, a, b, is_eq, row, at):
-            vals.append(np.atleast_1d(v))
-            lo.append(np.broadcast_to(a, vals[-1].shape))
-            hi.append(np.broadcast_to(b, vals[-1].shape))
-            eq.append(np.full(vals[-1].shape, is_eq))
-            if need_jacobian:
-                rows.append(np.atleast_2d(row))
-            where.extend(at)
-
-        fixed = [(self._x0, 0, 0), (self._xf_hard, last, 0), (self._u0, 0, n),
-                 (self._uf, last, n)]
-        for vec, node, shift in fixed:
-            for e in np.flatnonzero(~np.isnan(vec)):
-                add(z[shift + e, node], vec[e], vec[e], True,
-                    A[node, shift + e] if need_jacobian else None, [(node, shift + e)])
-        for i, a, b in self._xf_box:
-            add(z[i, last], a, b, False, A[last, i] if need_jacobian else None, [(last, i)])
+        node, entry, lo0, hi0, eq0 = self._entry_rows(K)
+        vals, lo, hi, eq = [z[entry, node]], [lo0], [hi0], [eq0]
+        rows = [A[node, entry]] if need_jacobian else []
         m = self._margin
-        for i, a, b in self._boxes:
-            add(z[i], a + m, b - m, False, A[:, i] if need_jacobian else None,
-                [(k, i) for k in range(K)])
         if self._path_fn is not None:
             P = np.tile(self._p.reshape(-1, 1), (1, K))
             g, dg = mapped(self._path_fn, K)(z[:n], z[n:], P, self._ctimes[None, :]
                                               if self._tg else np.zeros((0, K)))
             g = g.full()
-            dg = dg.full().reshape(g.shape[0], K, self._nxu)
-            for j in range(g.shape[0]):
-                add(g[j], -np.inf, -m, False, (dg[j][:, None, :] @ A)[:, 0]
-                    if need_jacobian else None, [None] * K)
+            vals.append(g.ravel())
+            lo.append(np.full(g.size, -np.inf))
+            hi.append(np.full(g.size, -m))
+            eq.append(np.zeros(g.size, dtype=bool))
+            if need_jacobian:
+                dg = dg.full().reshape(g.shape[0], K, self._nxu)
+                rows.append(np.einsum("jkz,kzc->jkc", dg, A).reshape(g.size, self._nc))
         if self._terminal_fn is not None:
-            g, dg = self._terminal_fn(z[:n, last], self._p, np.array([[self._tf]]) if self._fg else
-                                      np.zeros((0, 1)))
-            g, dg = g.full().ravel(), dg.full()
-            for j, con in enumerate(self._terminal_cons):
-                add(g[j], -np.inf if con.kind == "le" else 0.0, 0.0, con.kind == "eq",
-                    dg[j] @ A[last, :n] if need_jacobian else None, [None])
-        cat = lambda parts, dt: np.concatenate(parts).astype(dt) if parts else np.zeros(0, dt)
-        out = [cat(vals, float), cat(lo, float), cat(hi, float), cat(eq, bool),
-               (np.vstack(rows) if rows else np.zeros((0, self._nc))) if need_jacobian
-               else None]
-        self._where = where
+            g, dg = self._terminal_fn(z[:n, self.nodes], self._p, np.array([[self._tf]])
+                                      if self._fg else np.zeros((0, 1)))
+            g, kinds = g.full().ravel(), [con.kind for con in self._terminal_cons]
+            vals.append(g)
+            lo.append(np.array([-np.inf if k == "le" else 0.0 for k in kinds]))
+            hi.append(np.zeros(g.size))
+            eq.append(np.array([k == "eq" for k in kinds], dtype=bool))
+            if need_jacobian:
+                rows.append(dg.full() @ A[self.nodes, :n])
+        out = [np.concatenate(vals), np.concatenate(lo), np.concatenate(hi),
+               np.concatenate(eq), np.vstack(rows) if need_jacobian else None]
         return out, z
 
     def solve(self, x0, xf, *, u0=None, uf=None) -> Trajectory:
@@ -389,6 +436,7 @@ class FlatPlanner:
         self._given = (~np.isnan(xfv)).astype(float)
         self._u0, self._uf = u0v, ufv
         self._xf_box = [(W.state_names.index(k), a, b) for k, (a, b) in pb.xf_bounds.items()]
+        self._entry_key = None          # the entry rows hold this solve's ends
         start = time.perf_counter()
         c = self._guess(x0v, xfv, u0v, ufv)
         # inequalities hold at the quadrature nodes and their midpoints; where the fine
@@ -520,12 +568,11 @@ class FlatPlanner:
                          stats={"iterations": its})
 
     def _curvature(self, lam) -> np.ndarray:
-        """The QP's multipliers of constraints on single entries of (x, u) at the
-        constraint nodes, as a (nodes, nxu) array (the next Hessian's constraint part)."""
+        """The QP's multipliers of the entry rows as a (nodes, nxu) array (the next
+        Hessian's constraint part)."""
+        node, entry = self._entry_rows(self._ctimes.size)[:2]
         out = np.zeros((self._ctimes.size, self._nxu))
-        for r, at in enumerate(self._where):
-            if at is not None and r < lam.size:
-                out[at] += lam[r]
+        np.add.at(out, (node, entry), lam[:node.size])
         return out
 
     def _fine_check(self, c) -> tuple[float, list[float]]:
@@ -533,10 +580,10 @@ class FlatPlanner:
         times to add as nodes (the worst of each run of exceeding points)."""
         if not self._boxes and self._path_fn is None:
             return 0.0, []
-        tt = np.linspace(0.0, self._tf, max(FINE * self.nodes, 4000) + 1)
-        curve = FlatCurve(self.maps, self._tf, c.reshape(len(self.maps.orders), -1), self._p)
-        X, U = curve.evaluate(tt)
-        z = np.vstack([X, U])
+        tt, F = self._fine(c)
+        z = self.maps.value_numpy(F, self._p)
+        n = self.maps.system.nstates
+        X, U = z[:n], z[n:]
         excess = np.full(tt.size, -np.inf)
         for i, a, b in self._boxes:
             excess = np.maximum(excess, np.maximum(a - z[i], z[i] - b))
@@ -562,14 +609,21 @@ class FlatPlanner:
                 k += 1
         return worst, add
 
+    def _fine(self, c) -> tuple[np.ndarray, np.ndarray]:
+        """The fine grid (at least 4 000 points) and the flags of ``c`` on it (the basis
+        built once per planner)."""
+        if getattr(self, "_fine_basis", None) is None:
+            tt = np.linspace(0.0, self._tf, max(FINE * self.nodes, 4000) + 1)
+            self._fine_basis = (tt, basis_matrices(self.degree, self._tf, tt,
+                                                   max(self.maps.orders)))
+        tt, E = self._fine_basis
+        return tt, flags(self.maps, c.reshape(len(self.maps.orders), -1), E)
+
     def _singular_distance(self, c) -> float:
         """The smallest |factor| of the singular set on the fine grid (inf: none)."""
         if self.maps.singular.size1_out(0) == 0:
             return np.inf
-        tt = np.linspace(0.0, self._tf, max(FINE * self.nodes, 4000) + 1)
-        curve = FlatCurve(self.maps, self._tf,
-                          c.reshape(len(self.maps.orders), -1), self._p)
-        vals = self.maps.singular_numpy(curve.flag(tt), self._p)
+        vals = self.maps.singular_numpy(self._fine(c)[1], self._p)
         return float(np.min(np.abs(vals))) if np.all(np.isfinite(vals)) else 0.0
 
     def _guess(self, x0v, xfv, u0v, ufv) -> np.ndarray:

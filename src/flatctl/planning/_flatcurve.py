@@ -73,9 +73,10 @@ class FlatMaps:
 
     ``system`` is the model as written (its states and inputs are what the maps give);
     the flag is output-major: (z_1, z_1', ..., z_1^(r_1), z_2, ...). ``value(F, p)``
-    gives the stacked (x, u) per column of flags F; ``derivatives(F, p)`` gives (x, u),
-    the structural nonzeros of d(x, u)/dF and those of the second derivatives of every
-    entry of (x, u) (stacked row by row), each a dense column: ``jacobian_pattern`` and
+    gives the stacked (x, u) per column of flags F; ``derivatives(F, p)`` gives, in one
+    column (one conversion to numpy), (x, u), the structural nonzeros of d(x, u)/dF and
+    those of the second derivatives of every entry of (x, u) (stacked row by row):
+    ``jacobian_pattern`` and
     ``hessian_pattern`` say where the nonzeros go (row, column) -- a car's reverse map
     has 10 of 30 and 24 of 180, so only those cross from CasADi to numpy.
     """
@@ -165,7 +166,7 @@ def _flat_maps(key: _Identity) -> FlatMaps:
     H = ca.vertcat(*[ca.hessian(z[i], F)[0] for i in range(z.numel())])
     nz = lambda M: ca.vertcat(*[M.nz[k] for k in range(M.nnz())]) if M.nnz() else \
         ca.SX(0, 1)
-    deriv = ca.Function("flat_reverse_derivatives", [F, p], [z, nz(J), nz(H)])
+    deriv = ca.Function("flat_reverse_derivatives", [F, p], [ca.vertcat(z, nz(J), nz(H))])
     pattern = lambda M: tuple(np.array(a, dtype=np.intp) for a in M.sparsity().get_triplet())
     chain = [e for group in result.derivatives for e in group]
     if how is not None:
