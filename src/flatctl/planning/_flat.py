@@ -41,20 +41,23 @@ import time
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-import casadi as ca
 import numpy as np
 
-from ..errors import InputError, ModelError, SolveError
+from ..errors import ModelError, SolveError
 from ..flat import FlatnessResult, flatness
 from ..symbolic import FINAL_TIME, TIME, System
 from ._flatsqp import (
     CostTerm,
+    check_sizes,
     clenshaw_curtis,
     convexify,
     mapped,
     qp_step,
+    quadratic_form,
     restore_step,
     violation,
+    with_jacobian,
+    worst_of_runs,
 )
 from ._flatcurve import (
     MAX_DEGREE,
@@ -87,34 +90,6 @@ SINGULAR_TOL = 1e-6
 #: The fine grid for the inequality check: this many points per node interval.
 FINE = 20
 _MAX_REFINEMENTS = 8
-
-
-def _quadratic_form(L, syms) -> tuple[np.ndarray, float, np.ndarray] | None:
-    """(b, c0, H) with L = z'Hz/2 + b'z + c0 in z = syms, when L is a polynomial of
-    degree <= 2 with numeric coefficients (the quadratic shorthand's costs): evaluated in
-    numpy then, with no CasADi call; None otherwise."""
-    import sympy as sp
-
-    try:
-        poly = sp.Poly(L, *syms)
-    except sp.PolynomialError:
-        return None
-    if poly.total_degree() > 2 or not all(c.is_number for c in poly.coeffs()):
-        return None
-    k = len(syms)
-    H, b, c0 = np.zeros((k, k)), np.zeros(k), 0.0
-    for powers, coef in poly.terms():
-        value, idx = float(coef), [i for i, e in enumerate(powers) for _ in range(e)]
-        if not idx:
-            c0 = value
-        elif len(idx) == 1:
-            b[idx[0]] += value
-        elif idx[0] == idx[1]:
-            H[idx[0], idx[0]] += 2 * value
-        else:
-            H[idx[0], idx[1]] += value
-            H[idx[1], idx[0]] += value
-    return b, c0, H
 
 
 class FlatPlanner:
@@ -186,19 +161,13 @@ class FlatPlanner:
                                  "in a flat basis it would pin the curve at every node. "
                                  "Fix: Planner(...) for it, or two inequalities with a "
                                  "tolerance.")
-        r = max(maps.orders)
-        self.degree = int(degree) if degree is not None else 2 * (r + 1) + 7
-        if isinstance(degree, bool) or not 2 * (r + 1) - 1 <= self.degree <= MAX_DEGREE:
-            raise InputError(f"degree must be an integer from {2 * (r + 1) - 1} (the "
-                             f"boundary conditions of order {r}) to {MAX_DEGREE}; got "
-                             f"{degree!r}.")
-        self.nodes = int(nodes) if nodes is not None else 3 * (self.degree + 1)
-        if isinstance(nodes, bool) or self.nodes < self.degree + 1:
-            raise InputError(f"nodes must be an integer >= degree + 1 = {self.degree + 1}; "
-                             f"got {nodes!r}.")
-        if isinstance(max_iter, bool) or not isinstance(max_iter, int) or max_iter < 1:
-            raise InputError(f"max_iter must be an integer >= 1; got {max_iter!r}.")
+        self.degree, self.nodes = check_sizes(degree, nodes, max_iter, max(maps.orders),
+                                              MAX_DEGREE)
         self._max_iter = max_iter
+        self._margin = 0.0
+        self._entry_key: tuple | None = None
+        self._entry_cache: tuple = ()
+        self._fine_basis: tuple | None = None
         self._x_ref = x_ref
         self._p = np.array([pb.params[n] for n in maps.system.parameter_names], dtype=float)
         self._tf = float(tf)
@@ -215,7 +184,7 @@ class FlatPlanner:
         n, m = W.nstates, W.ninputs
         self._nxu = n + m
         tgroup, fgroup = _time_group(W, TIME), _time_group(W, FINAL_TIME)
-        self._quadratic = _quadratic_form(pb.cost, (*W.states, *W.inputs)) if \
+        self._quadratic = quadratic_form(pb.cost, (*W.states, *W.inputs)) if \
             pb.cost is not None else (np.zeros(n + m), 0.0, np.block(
                 [[np.zeros((n, n)), np.zeros((n, m))], [np.zeros((m, n)), 2 * pb.R]]))
         self._running = None if self._quadratic is not None else CostTerm(
@@ -226,22 +195,12 @@ class FlatPlanner:
         path = [c for c in (*obstacle_constraints(W, pb.obstacles, pb.obstacle_margin),
                             *pb.constraints) if c.where == "path"]
         self._path = path
-        self._path_fn = None
-        if path:
-            fn = _path_function(W, [c.expr for c in path])
-            args = [ca.SX.sym(f"a{i}", fn.size1_in(i)) for i in range(fn.n_in())]
-            g = fn(*args)
-            self._path_fn = ca.Function("flat_path", args, [g, ca.jacobian(g, ca.vertcat(
-                *args[:2]))])
+        self._path_fn = with_jacobian("flat_path", _path_function(
+            W, [c.expr for c in path]), 2) if path else None
         terminal = [c for c in pb.constraints if c.where == "terminal"]
         self._terminal_cons = terminal
-        self._terminal_fn = None
-        if terminal:
-            fn = _terminal_function(W, [c.expr for c in terminal])
-            args = [ca.SX.sym(f"a{i}", fn.size1_in(i)) for i in range(fn.n_in())]
-            g = fn(*args)
-            self._terminal_fn = ca.Function("flat_terminal_g", args,
-                                            [g, ca.jacobian(g, args[0])])
+        self._terminal_fn = with_jacobian("flat_terminal_g", _terminal_function(
+            W, [c.expr for c in terminal]), 1) if terminal else None
         names = (*W.state_names, *W.input_names)
         self._boxes = [(names.index(k), lo, hi) for k, (lo, hi) in pb.bounds.items()]
         self._soft_W = _soft_weight(pb)
@@ -285,7 +244,7 @@ class FlatPlanner:
         ``curvature``: (nodes, nxu) multipliers of constraints on the entries of (x, u)
         at every constraint node, whose second derivatives through the parametrization join
         the Hessian (the Lagrangian's, as SQP needs for quadratic convergence)."""
-        pb, n = self.problem, self.maps.system.nstates
+        n = self.maps.system.nstates
         K = self.nodes + 1
         if values is None:
             values = self._values(c, G[:K], need_derivatives)
@@ -303,6 +262,7 @@ class FlatPlanner:
         else:
             args = [X, U, np.tile(self._p.reshape(-1, 1), (1, K))]
             args.append(self._t[None, :] if self._tg else np.zeros((0, K)))
+            assert self._running is not None        # not a quadratic form: a CostTerm
             lv, lg, lh = self._running(K, *args)
         f = float(self._w @ lv)
         gz = self._w[:, None] * lg                      # (K, nxu)
@@ -342,7 +302,7 @@ class FlatPlanner:
         lower, upper, is_equality) arrays -- the boundary conditions, the final box and
         the bounds at every node (backed off by the margin) -- built once per node set."""
         key = (K, self._margin)
-        if getattr(self, "_entry_key", None) == key:
+        if self._entry_key == key:
             return self._entry_cache
         n, last, m = self.maps.system.nstates, self.nodes, self._margin
         node, entry, lo, hi, eq = [], [], [], [], []
@@ -595,24 +555,12 @@ class FlatPlanner:
             excess = np.maximum(excess, np.max(g.full(), axis=0))
         if not np.all(np.isfinite(excess)):
             return np.inf, []
-        worst = float(np.max(excess))
-        over = excess > FEASIBILITY_TOL
-        add, k = [], 0
-        while k < tt.size:
-            if over[k]:
-                j = k
-                while j < tt.size and over[j]:
-                    j += 1
-                add.append(float(tt[k + int(np.argmax(excess[k:j]))]))
-                k = j
-            else:
-                k += 1
-        return worst, add
+        return float(np.max(excess)), worst_of_runs(tt, excess, FEASIBILITY_TOL)
 
     def _fine(self, c) -> tuple[np.ndarray, np.ndarray]:
         """The fine grid (at least 4 000 points) and the flags of ``c`` on it (the basis
         built once per planner)."""
-        if getattr(self, "_fine_basis", None) is None:
+        if self._fine_basis is None:
             tt = np.linspace(0.0, self._tf, max(FINE * self.nodes, 4000) + 1)
             self._fine_basis = (tt, basis_matrices(self.degree, self._tf, tt,
                                                    max(self.maps.orders)))

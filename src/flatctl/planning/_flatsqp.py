@@ -11,11 +11,12 @@ from __future__ import annotations
 import casadi as ca
 import daqp
 import numpy as np
+import sympy as sp
 
-from ..errors import SolveError
+from ..errors import InputError, SolveError
 
-__all__ = ["CostTerm", "clenshaw_curtis", "convexify", "mapped", "qp_step", "restore_step",
-           "violation"]
+__all__ = ["CostTerm", "check_sizes", "clenshaw_curtis", "convexify", "mapped", "qp_step",
+           "quadratic_form", "restore_step", "violation", "with_jacobian", "worst_of_runs"]
 
 
 def clenshaw_curtis(K: int) -> tuple[np.ndarray, np.ndarray]:
@@ -43,6 +44,30 @@ def mapped(fn: ca.Function, K: int) -> ca.Function:
             _MAPPED.clear()
         out = _MAPPED[key] = (fn, fn.map(K))
     return out[1]
+
+
+def check_sizes(degree, nodes, max_iter, r: int, top: int) -> tuple[int, int]:
+    """(degree, nodes) of a flat plan whose outputs have orders up to r: the degree
+    (default 2 (r + 1) + 7) from 2 (r + 1) - 1 (the boundary conditions) to ``top``,
+    nodes (default 3 (degree + 1)) >= degree + 1, max_iter >= 1."""
+    out = int(degree) if degree is not None else 2 * (r + 1) + 7
+    if isinstance(degree, bool) or not 2 * (r + 1) - 1 <= out <= top:
+        raise InputError(f"degree must be an integer from {2 * (r + 1) - 1} (the boundary "
+                         f"conditions of order {r}) to {top}; got {degree!r}.")
+    count = int(nodes) if nodes is not None else 3 * (out + 1)
+    if isinstance(nodes, bool) or count < out + 1:
+        raise InputError(f"nodes must be an integer >= degree + 1 = {out + 1}; got "
+                         f"{nodes!r}.")
+    if isinstance(max_iter, bool) or not isinstance(max_iter, int) or max_iter < 1:
+        raise InputError(f"max_iter must be an integer >= 1; got {max_iter!r}.")
+    return out, count
+
+
+def with_jacobian(name: str, fn: ca.Function, nin: int) -> ca.Function:
+    """``fn`` with a second output: its Jacobian in its first ``nin`` inputs stacked."""
+    args = [ca.SX.sym(f"a{i}", fn.size1_in(i)) for i in range(fn.n_in())]
+    g = fn(*args)
+    return ca.Function(name, args, [g, ca.jacobian(g, ca.vertcat(*args[:nin]))])
 
 
 class CostTerm:
@@ -120,3 +145,45 @@ def qp_step(name: str, H, g, A, lo, hi, eq, radius):
                          "agree, or a higher degree.", status="qp failed",
                          stats={"daqp_flag": int(flag)})
     return np.asarray(x, dtype=float), np.asarray(info["lam"], dtype=float)[radius.size:]
+
+
+def quadratic_form(L, syms) -> tuple[np.ndarray, float, np.ndarray] | None:
+    """(b, c0, H) with L = z'Hz/2 + b'z + c0 in z = syms, when L is a polynomial of
+    degree <= 2 with numeric coefficients (the quadratic shorthand's costs): evaluated in
+    numpy then, with no CasADi call; None otherwise."""
+    try:
+        poly = sp.Poly(L, *syms)
+    except sp.PolynomialError:
+        return None
+    if poly.total_degree() > 2 or not all(c.is_number for c in poly.coeffs()):
+        return None
+    k = len(syms)
+    H, b, c0 = np.zeros((k, k)), np.zeros(k), 0.0
+    for powers, coef in poly.terms():
+        value, idx = float(coef), [i for i, e in enumerate(powers) for _ in range(e)]
+        if not idx:
+            c0 = value
+        elif len(idx) == 1:
+            b[idx[0]] += value
+        elif idx[0] == idx[1]:
+            H[idx[0], idx[0]] += 2 * value
+        else:
+            H[idx[0], idx[1]] += value
+            H[idx[1], idx[0]] += value
+    return b, c0, H
+
+
+def worst_of_runs(tt: np.ndarray, excess: np.ndarray, tol: float) -> list[float]:
+    """The time of the largest excess in each run of consecutive points above ``tol``."""
+    over = excess > tol
+    out, k = [], 0
+    while k < tt.size:
+        if over[k]:
+            j = k
+            while j < tt.size and over[j]:
+                j += 1
+            out.append(float(tt[k + int(np.argmax(excess[k:j]))]))
+            k = j
+        else:
+            k += 1
+    return out
