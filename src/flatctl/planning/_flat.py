@@ -168,6 +168,7 @@ class FlatPlanner:
         self._entry_key: tuple | None = None
         self._entry_cache: tuple = ()
         self._fine_basis: tuple | None = None
+        self._warm: tuple | None = None
         self._x_ref = x_ref
         self._p = np.array([pb.params[n] for n in maps.system.parameter_names], dtype=float)
         self._tf = float(tf)
@@ -404,7 +405,7 @@ class FlatPlanner:
         # backs off by the excess found (a polynomial on an active arc bulges past its
         # nodes by about the same amount each time)
         extra = list(0.5 * (self._t[1:] + self._t[:-1]))
-        self._margin = 0.0
+        self._margin, self._warm = 0.0, None
         iterations, refinements = 0, 0
         while True:
             self._ctimes = np.concatenate([self._t, extra])
@@ -446,11 +447,16 @@ class FlatPlanner:
                           params=self._p, interpolation="flat", curve=curve)
 
     def _sqp(self, c, G):
-        mu, its, curvature, active = 1.0, 0, None, np.zeros(0, dtype=bool)
+        """SQP from ``c`` on the nodes of G; a re-solve after a refinement starts from
+        the last one's penalty, trust region and constraint curvature (by node time)."""
+        its, active = 0, np.zeros(0, dtype=bool)
         # a trust region on the coefficients, per output relative to its size: a QP step
         # from far away can leave the region where the linearization means anything
         blocks = len(self.maps.orders)
-        region = 0.1
+        mu, region, curvature = 1.0, 0.1, None
+        if self._warm is not None:
+            mu, region, kept = self._warm
+            curvature = np.array([kept.get(t, np.zeros(self._nxu)) for t in self._ctimes])
         for its in range(1, self._max_iter + 1):
             size = np.abs(c.reshape(blocks, -1)).max(axis=1, keepdims=True)
             radius = np.broadcast_to(region * (1.0 + size), (blocks, self.degree + 1)
@@ -478,7 +484,7 @@ class FlatPlanner:
             small = float(np.max(np.abs(d))) <= 1e-10 * (1.0 + float(np.max(np.abs(c))))
             if viol <= FEASIBILITY_TOL and (small or abs(float(g @ d)) <= 1e-13 * (
                     1.0 + abs(f))):
-                return c, its
+                return self._keep(c, its, mu, region, curvature)
             curvature = self._curvature(lam)
             active = lam != 0.0
             # Powell's update: at least the largest multiplier, and free to fall again once
@@ -510,7 +516,8 @@ class FlatPlanner:
                 alpha *= 0.5
             else:
                 if viol <= FEASIBILITY_TOL and abs(slope) <= 1e-9 * (1.0 + abs(f)):
-                    return c, its       # at a KKT point to rounding: nothing left to gain
+                    # at a KKT point to rounding: nothing left to gain
+                    return self._keep(c, its, mu, region, curvature)
                 raise SolveError(f"The flat plan of {self.maps.system.name!r}: the line "
                                  "search failed (no descent along the QP step). Fix: other "
                                  "boundary conditions, a higher degree, or Planner(...).",
@@ -521,11 +528,17 @@ class FlatPlanner:
                 region if alpha == 1.0 else max(0.25 * region, 1e-8))
             if alpha == 1.0 and float(np.max(np.abs(d))) <= 1e-12 * (1.0 + float(
                     np.max(np.abs(c)))):
-                return c, its
+                return self._keep(c, its, mu, region, curvature)
         raise SolveError(f"The flat plan of {self.maps.system.name!r} did not converge in "
                          f"{self._max_iter} SQP iterations. Fix: max_iter=..., or "
                          "Planner(...).", status="max iterations",
                          stats={"iterations": its})
+
+    def _keep(self, c, its, mu, region, curvature):
+        """Remember the SQP's state for a re-solve on more nodes; (c, its)."""
+        rows = {} if curvature is None else dict(zip(self._ctimes.tolist(), curvature))
+        self._warm = (mu, region, rows)
+        return c, its
 
     def _curvature(self, lam) -> np.ndarray:
         """The QP's multipliers of the entry rows as a (nodes, nxu) array (the next

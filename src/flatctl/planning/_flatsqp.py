@@ -175,15 +175,7 @@ def quadratic_form(L, syms) -> tuple[np.ndarray, float, np.ndarray] | None:
 
 def worst_of_runs(tt: np.ndarray, excess: np.ndarray, tol: float) -> list[float]:
     """The time of the largest excess in each run of consecutive points above ``tol``."""
-    over = excess > tol
-    out, k = [], 0
-    while k < tt.size:
-        if over[k]:
-            j = k
-            while j < tt.size and over[j]:
-                j += 1
-            out.append(float(tt[k + int(np.argmax(excess[k:j]))]))
-            k = j
-        else:
-            k += 1
-    return out
+    over = np.concatenate([[False], excess > tol, [False]])
+    edges = np.flatnonzero(np.diff(over.astype(np.int8)))
+    return [float(tt[a + int(np.argmax(excess[a:b]))]) for a, b in zip(edges[::2],
+                                                                           edges[1::2])]
