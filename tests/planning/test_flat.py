@@ -138,3 +138,18 @@ def test_refusals_name_the_fix(kincar):
         Planner(car, tf=4.0, method="flat")
     with pytest.raises(ModelError, match="singular set"):       # a car that never moves
         FlatPlanner(res, tf=4.0).solve(X0, X0)
+
+
+def test_a_bound_active_over_an_arc_holds_and_costs_little_more_than_the_nlp(kincar):
+    """python-control's steering-optimal.py, approach 1 (cost to the reference, free
+    final state): the steering limit is active over an arc at the start, which a
+    polynomial can only hug with a back-off; it holds on the fine grid and the cost
+    stays within 5 % of the NLP planner's (held inputs follow an arc exactly)."""
+    car, res = kincar
+    kw = dict(Q=np.diag([0.1, 10, 0.1]), R=np.diag([0.1, 1]), x_ref=[100, 2, 0],
+              u_ref=[10, 0], bounds={"delta": (-0.5, 0.5)})
+    flat = FlatPlanner(res, tf=10.0, **kw).solve(X0, {})
+    nlp = Planner(car, N=100, tf=10.0, **kw).solve(X0, {}, guess="forward")
+    _, U = flat.at(np.linspace(0, 10.0, 20001))
+    assert np.abs(U[1]).max() <= 0.5 + 1e-9
+    assert nlp.cost <= flat.cost <= 1.05 * nlp.cost

@@ -63,9 +63,9 @@ from ._flatcurve import (
     MAX_DEGREE,
     FlatCurve,
     basis_matrices,
+    FineGrid,
     first_curve,
     flag_chain,
-    flags,
     flat_maps,
 )
 from ._problem import OCPProblem, check_boundary
@@ -167,7 +167,6 @@ class FlatPlanner:
         self._margin = 0.0
         self._entry_key: tuple | None = None
         self._entry_cache: tuple = ()
-        self._fine_basis: tuple | None = None
         self._warm: tuple | None = None
         self._x_ref = x_ref
         self._p = np.array([pb.params[n] for n in maps.system.parameter_names], dtype=float)
@@ -175,6 +174,8 @@ class FlatPlanner:
         tau, w = clenshaw_curtis(self.nodes)
         self._t = (tau + 1.0) * self._tf / 2.0
         self._w = w * self._tf / 2.0
+        self._grid = FineGrid(maps, self.degree, self._tf, max(FINE * self.nodes, 4000) + 1,
+                              self._p)
         self._build()
         self.build_seconds = time.perf_counter() - start
 
@@ -419,7 +420,7 @@ class FlatPlanner:
             self._margin += worst + FEASIBILITY_TOL
             refinements += 1
         seconds = time.perf_counter() - start
-        near = self._singular_distance(c)
+        near = self._grid.singular_distance(c)
         if near <= SINGULAR_TOL:
             raise SolveError(f"The flat plan of {W.name!r} passes through the flat "
                              "parametrization's singular set (where "
@@ -523,9 +524,14 @@ class FlatPlanner:
                                  "boundary conditions, a higher degree, or Planner(...).",
                                  status="line search failed", stats={"iterations": its})
             c = trial
-            at_edge = bool(np.any(np.abs(d) >= 0.99 * radius))
-            region = min(2.0 * region, 1e3) if alpha == 1.0 and at_edge else (
-                region if alpha == 1.0 else max(0.25 * region, 1e-8))
+            # the region grows only where the merit fell as the QP model predicted
+            at_edge = bool(np.any(np.abs(alpha * step) >= 0.99 * radius))
+            predicted = mu * viol - alpha * float(g @ step + 0.5 * alpha * step @ H @ step)
+            ratio = (merit - mt) / predicted if predicted > 0 else 1.0
+            if alpha < 1.0 or ratio < 0.25:
+                region = max(0.25 * region, 1e-8)
+            elif ratio > 0.75 and at_edge:
+                region = min(2.0 * region, 1e3)
             if alpha == 1.0 and float(np.max(np.abs(d))) <= 1e-12 * (1.0 + float(
                     np.max(np.abs(c)))):
                 return self._keep(c, its, mu, region, curvature)
@@ -553,39 +559,18 @@ class FlatPlanner:
         times to add as nodes (the worst of each run of exceeding points)."""
         if not self._boxes and self._path_fn is None:
             return 0.0, []
-        tt, F = self._fine(c)
-        z = self.maps.value_numpy(F, self._p)
-        n = self.maps.system.nstates
-        X, U = z[:n], z[n:]
+        tt, z, n = self._grid.times, self._grid.values(c), self.maps.system.nstates
         excess = np.full(tt.size, -np.inf)
         for i, a, b in self._boxes:
             excess = np.maximum(excess, np.maximum(a - z[i], z[i] - b))
         if self._path_fn is not None:
             K = tt.size
-            P = np.tile(self._p.reshape(-1, 1), (1, K))
-            g, _ = mapped(self._path_fn, K)(X, U, P, tt[None, :] if self._tg else
-                                        np.zeros((0, K)))
+            g, _ = mapped(self._path_fn, K)(z[:n], z[n:], np.tile(self._p.reshape(-1, 1), (
+                1, K)), tt[None, :] if self._tg else np.zeros((0, K)))
             excess = np.maximum(excess, np.max(g.full(), axis=0))
         if not np.all(np.isfinite(excess)):
             return np.inf, []
         return float(np.max(excess)), worst_of_runs(tt, excess, FEASIBILITY_TOL)
-
-    def _fine(self, c) -> tuple[np.ndarray, np.ndarray]:
-        """The fine grid (at least 4 000 points) and the flags of ``c`` on it (the basis
-        built once per planner)."""
-        if self._fine_basis is None:
-            tt = np.linspace(0.0, self._tf, max(FINE * self.nodes, 4000) + 1)
-            self._fine_basis = (tt, basis_matrices(self.degree, self._tf, tt,
-                                                   max(self.maps.orders)))
-        tt, E = self._fine_basis
-        return tt, flags(self.maps, c.reshape(len(self.maps.orders), -1), E)
-
-    def _singular_distance(self, c) -> float:
-        """The smallest |factor| of the singular set on the fine grid (inf: none)."""
-        if self.maps.singular.size1_out(0) == 0:
-            return np.inf
-        vals = self.maps.singular_numpy(self._fine(c)[1], self._p)
-        return float(np.min(np.abs(vals))) if np.all(np.isfinite(vals)) else 0.0
 
     def _guess(self, x0v, xfv, u0v, ufv) -> np.ndarray:
         """Coefficients of a first curve (:func:`first_curve`), checked to be off the
@@ -601,7 +586,7 @@ class FlatPlanner:
         ends = [flag_chain(maps, v, u, self._p) for v, u in ((start, u0v), (target, ufv))]
         c = first_curve(maps, self.degree, self._tf, self._t, *ends)
         f, _, _ = self._objective(c, self._G(self._t), False)
-        if not np.isfinite(f) or self._singular_distance(c) <= SINGULAR_TOL:
+        if not np.isfinite(f) or self._grid.singular_distance(c) <= SINGULAR_TOL:
             raise ModelError(f"The first guess of the flat plan of {W.name!r} lies on the "
                              "flat parametrization's singular set (where "
                              f"{maps.result.parametrization.singular_set}), e.g. a curve "

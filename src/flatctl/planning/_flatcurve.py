@@ -35,7 +35,8 @@ from ..compile import casadi_function
 from ..errors import InputError, ModelError, NotFlatError
 from ..symbolic import NUMPY_MODULES, System
 
-__all__ = ["FlatCurve", "FlatMaps", "basis_matrices", "first_curve", "flag_chain", "flat_maps"]
+__all__ = ["FineGrid", "FlatCurve", "FlatMaps", "basis_matrices", "first_curve", "flag_chain",
+           "flat_maps"]
 
 #: Highest polynomial degree of a flat output (beyond it the Chebyshev derivative
 #: matrices of order 3-4 lose digits: their entries grow like degree^(2j)).
@@ -257,6 +258,31 @@ def first_curve(maps: FlatMaps, degree: int, tf: float, times, start, end) -> np
                 rhs.append(1e3 * np.atleast_1d(val))
         out.append(np.linalg.lstsq(np.vstack(rows), np.concatenate(rhs), rcond=None)[0])
     return np.concatenate(out)
+
+
+class FineGrid:
+    """Many points on [0, tf] with the basis built once: the flags, the states and
+    inputs, and the distance to the singular set of a curve's coefficients there."""
+
+    def __init__(self, maps: FlatMaps, degree: int, tf: float, points: int, params):
+        self.maps, self.params = maps, np.asarray(params, dtype=float)
+        self.times = np.linspace(0.0, tf, points)
+        self._E = basis_matrices(degree, tf, self.times, max(maps.orders))
+
+    def flags(self, c: np.ndarray) -> np.ndarray:
+        return flags(self.maps, c.reshape(len(self.maps.orders), -1), self._E)
+
+    def values(self, c: np.ndarray) -> np.ndarray:
+        """(x, u) at every point (rows of the model's states, then inputs)."""
+        return self.maps.value_numpy(self.flags(c), self.params)
+
+    def singular_distance(self, c: np.ndarray) -> float:
+        """The smallest |factor| of the singular set on the grid (inf: none; 0 where a
+        value is not finite)."""
+        if self.maps.singular_numpy.rows == 0:
+            return np.inf
+        vals = self.maps.singular_numpy(self.flags(c), self.params)
+        return float(np.min(np.abs(vals))) if np.all(np.isfinite(vals)) else 0.0
 
 
 @dataclass(frozen=True, eq=False, repr=False)
