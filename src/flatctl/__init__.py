@@ -92,6 +92,7 @@ _LAZY = {
     "generate_c": "codegen",
     "verify_c": "codegen",
     "Planner": "planning",
+    "FlatPlanner": "planning",
     "plan": "planning",
     "OCPProblem": "planning",
     "Trajectory": "planning",

@@ -90,6 +90,7 @@ from .codegen import (
 )
 from .planning import (
     Planner as Planner,
+    FlatPlanner as FlatPlanner,
     plan as plan,
     OCPProblem as OCPProblem,
     Trajectory as Trajectory,
