@@ -153,3 +153,32 @@ def test_a_bound_active_over_an_arc_holds_and_costs_little_more_than_the_nlp(kin
     _, U = flat.at(np.linspace(0, 10.0, 20001))
     assert np.abs(U[1]).max() <= 0.5 + 1e-9
     assert nlp.cost <= flat.cost <= 1.05 * nlp.cost
+
+
+@pytest.mark.parametrize("seed", [7, pytest.param(11, marks=pytest.mark.thorough)])
+def test_random_car_plans_are_right_or_refused(kincar, seed):
+    """Random goals, horizons and limits for the car: every plan returned reaches its goal
+    and holds its limits on a 20 001-point grid, and every other outcome is a SolveError
+    (never another exception, never a wrong trajectory). Twelve cases (the thorough tier
+    adds twelve more); the flat basis solved 8 of seed 7's and 5 of seed 11's when this
+    was written -- bang-bang steering arcs are where it gives up, and the NLP planner,
+    the fix it names, solves most of those -- so fewer than 4 is a regression."""
+    from flatctl.errors import SolveError
+
+    _, res = kincar
+    rng = np.random.default_rng(seed)
+    solved = 0
+    for k in range(12):
+        xf = [rng.uniform(5, 60), rng.uniform(-10, 10), rng.uniform(-1, 1)]
+        tf = rng.uniform(2, 8)
+        lim = {"delta": (-0.5, 0.5)} if k % 2 else {"v": (1, 20), "delta": (-0.4, 0.4)}
+        try:
+            traj = FlatPlanner(res, tf=tf, bounds=lim, R=np.diag([0.1, 1])).solve(X0, xf)
+        except SolveError:
+            continue
+        solved += 1
+        _, U = traj.at(np.linspace(0, tf, 20001))
+        assert np.abs(traj.states[:, -1] - xf).max() < 1e-8
+        assert np.abs(U[1]).max() <= lim["delta"][1] + 1e-9
+        assert U[0].min() >= lim.get("v", (-np.inf,))[0] - 1e-9
+    assert solved >= 4

@@ -179,7 +179,6 @@ class FlatPlanner:
         self._build()
         self.build_seconds = time.perf_counter() - start
 
-    # ------------------------------------------------------------ building
     def _build(self) -> None:
         pb, maps = self.problem, self.maps
         W = maps.system
@@ -220,7 +219,6 @@ class FlatPlanner:
                 G[:, o + j, i * (d + 1):(i + 1) * (d + 1)] = E[j]
         return G
 
-    # ------------------------------------------------------------ evaluation
     def _values(self, c, G, derivatives: bool = True) -> tuple[np.ndarray, Any, Any]:
         """(x, u) at the nodes of G (rows of (x, u), a column per node), with their
         first and second derivatives in the flag when asked (else None)."""
@@ -241,11 +239,9 @@ class FlatPlanner:
         return out[:nxu], J, H
 
     def _objective(self, c, G, need_derivatives: bool, curvature=None, values=None):
-        """f, and with derivatives the gradient and the convexified Hessian in c.
-
-        ``curvature``: (nodes, nxu) multipliers of constraints on the entries of (x, u)
-        at every constraint node, whose second derivatives through the parametrization join
-        the Hessian (the Lagrangian's, as SQP needs for quadratic convergence)."""
+        """f, and with derivatives the gradient and the Lagrangian's Hessian in c: with
+        ``curvature`` ((nodes, nxu) multipliers of the entry rows) their second
+        derivatives through the parametrization join it (quadratic convergence)."""
         n = self.maps.system.nstates
         K = self.nodes + 1
         if values is None:
@@ -411,7 +407,11 @@ class FlatPlanner:
         while True:
             self._ctimes = np.concatenate([self._t, extra])
             G = self._G(self._ctimes)
-            c, its = self._sqp(c, G)
+            try:
+                c, its = self._sqp(c, G)
+            except np.linalg.LinAlgError as exc:
+                raise SolveError(f"The flat plan of {W.name!r}: a linear solve failed ({exc})."
+                                 " Fix: Planner(...).", status="linear algebra") from exc
             iterations += its
             worst, add = self._fine_check(c)
             if worst <= FEASIBILITY_TOL or refinements == _MAX_REFINEMENTS:
@@ -479,7 +479,9 @@ class FlatPlanner:
             except SolveError:
                 if its == self._max_iter:
                     raise
-                c = restore_step(c, v, lo, hi, A, radius)   # linearization infeasible
+                # the linearization is infeasible in the trust region: a restoration step
+                # toward the violated rows, and room for the next QP
+                c = restore_step(c, v, lo, hi, A, radius)
                 region = min(2.0 * region, 1e3)
                 continue
             small = float(np.max(np.abs(d))) <= 1e-10 * (1.0 + float(np.max(np.abs(c))))
@@ -519,6 +521,9 @@ class FlatPlanner:
                 if viol <= FEASIBILITY_TOL and abs(slope) <= 1e-9 * (1.0 + abs(f)):
                     # at a KKT point to rounding: nothing left to gain
                     return self._keep(c, its, mu, region, curvature)
+                if region > 1e-6:       # no descent: a smaller trust region, a new QP
+                    region *= 0.1
+                    continue
                 raise SolveError(f"The flat plan of {self.maps.system.name!r}: the line "
                                  "search failed (no descent along the QP step). Fix: other "
                                  "boundary conditions, a higher degree, or Planner(...).",
@@ -541,7 +546,7 @@ class FlatPlanner:
                          stats={"iterations": its})
 
     def _keep(self, c, its, mu, region, curvature):
-        """Remember the SQP's state for a re-solve on more nodes; (c, its)."""
+        """(c, its), the SQP's state kept for a re-solve on more nodes."""
         rows = {} if curvature is None else dict(zip(self._ctimes.tolist(), curvature))
         self._warm = (mu, region, rows)
         return c, its

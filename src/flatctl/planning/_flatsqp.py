@@ -105,7 +105,7 @@ def restore_step(c, v, lo, hi, A, radius) -> np.ndarray:
     if rows.size == 0:
         return c
     Av = A[rows]
-    step = -Av.T @ np.linalg.solve(Av @ Av.T + 1e-12 * np.eye(rows.size), r[rows])
+    step = -np.linalg.lstsq(Av, r[rows], rcond=None)[0]     # least norm, any rank
     step *= min(0.5, float(np.min(radius / np.maximum(np.abs(step), 1e-300))))
     return c + step
 
