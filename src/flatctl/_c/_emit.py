@@ -18,6 +18,7 @@ finite.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable, Sequence
 
@@ -52,9 +53,15 @@ def _power(a: str, n: int, one: str) -> str:
     return prod if n > 0 else f"{one} / ({prod})"
 
 
+@functools.cache
+def _one_zero(prec: Precision) -> tuple[str, str]:
+    """The literals 1 and 0 of ``prec`` (written once, not once per instruction)."""
+    return prec.literal(1.0), prec.literal(0.0)
+
+
 def _rhs(op: int, a: list[str], prec: Precision, power: float | None) -> str:
     """C expression of one instruction on operand expressions ``a`` (atoms)."""
-    one, zero = prec.literal(1.0), prec.literal(0.0)
+    one, zero = _one_zero(prec)
     if op in _INFIX:
         return f"{a[0]} {_INFIX[op]} {a[1]}"
     if op in _UNARY_LIBM:

@@ -113,9 +113,13 @@ def step_function(sys, controller, dt: float, params=()) -> ca.Function:
     # an External stays a call inside SX (no C to generate for it), and a controller that
     # calls its pieces many times (an MPC's interior-point iterations) would inline
     # into straight-line code too long to compile: both keep the MX step (VM)
+    # the length first: it alone decides for the long ones (an MPC's step expands to
+    # millions of instructions, whose scan for calls, one Python call each, took seconds)
+    if expanded.n_instructions() > MAX_INLINE_INSTRUCTIONS:
+        return step
     calls = any(expanded.instruction_id(k) == ca.OP_CALL
                 for k in range(expanded.n_instructions()))
-    return step if calls or expanded.n_instructions() > MAX_INLINE_INSTRUCTIONS else expanded
+    return step if calls else expanded
 
 
 # ---------------------------------------------------------------- shared library
