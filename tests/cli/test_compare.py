@@ -7,6 +7,8 @@ from __future__ import annotations
 import json
 import math
 
+import pytest
+
 from flatctl.cli import main
 
 from _support import CART_DAMPER_MODEL, EXAMPLES, run_cli
@@ -47,8 +49,16 @@ def test_compare_checks_its_plot_path_and_noise_before_it_runs(capsys, tmp_path,
     assert (tmp_path / "c.png").read_bytes() == b"mine"
     status, _, err = run_cli(capsys, "compare", model, "--noise", "-1")
     assert status == 2 and "--noise must be a finite number >= 0" in err
+    status, _, err = run_cli(capsys, "compare", "extended-unicycle", "--seeds", "0")
+    assert status == 2 and "--seeds must be >= 1" in err
 
 
+# The course's study through the CLI is the same flow (compare_trackers on the course's four
+# trackers, the issue's noise and bounds, the figure drawn) as the default tier's
+# tests/sim/test_compare.py::test_bounds_hold_under_noise_and_tracking_matches_the_issue,
+# at the same cost (plus 10 s of gcc for the MPC's native step): thorough tier (CI runs it
+# every time). Its refusal of --seeds 0 is also checked in the default tier, above.
+@pytest.mark.thorough
 def test_flatctl_compare_prints_the_issue_keys(capsys, tmp_path):
     figure = tmp_path / "compare.png"
     assert main(["compare", "extended-unicycle", "--json", "--plot", str(figure)]) == 0

@@ -18,10 +18,13 @@ HOVER = str(EXAMPLES / "hovercraft.toml")
 POLES = "-1+1j,-1-1j"
 
 
-@pytest.mark.parametrize("law", ["lqr", "mpc"])
+@pytest.mark.parametrize("law", ["lqr", pytest.param("mpc", marks=pytest.mark.thorough)])
 def test_the_tracker_families_follow_the_plan_from_the_command_line(capsys, tmp_path, law):
     # started on the planned reference (3 m in 7.5 s), no noise: the error stays at the
-    # mismatch between the planner's collocation and the 0.1 s RK4 plant, well below 2 cm
+    # mismatch between the planner's collocation and the 0.1 s RK4 plant, well below 2 cm.
+    # The MPC's (its native C of 20 steps: 8 s of gcc) in the thorough tier: the same flow,
+    # flatctl simulate FILE --law mpc, runs in the default tier in tests/cli/test_trackers.py
+    # on smaller models (and tests/cli/test_compare.py simulates this file's MPC)
     status, out, err = run_cli(capsys, "simulate", HOVER, "--law", law, "--Q", "10,10,1,1",
                                "--json")
     assert status == 0, err
