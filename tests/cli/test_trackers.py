@@ -62,7 +62,9 @@ N = 100
 def test_the_cli_mpc_takes_state_bounds_and_reports_its_fallbacks(tmp_path, capsys):
     model = tmp_path / "di2.toml"
     model.write_text(DI2)
-    assert main(["simulate", str(model), "--law", "mpc", "--horizon", "10", "--noise",
+    # horizon 5: what is checked here (the state bounds become constraints, a run with no
+    # fallback exits 0) does not depend on the horizon; the C of 10 steps took 10 s of gcc
+    assert main(["simulate", str(model), "--law", "mpc", "--horizon", "5", "--noise",
                  "0.2", "--seed", "1"]) == 0
     out = capsys.readouterr().out
     assert "constraints {'ax': (-1.0, 1.0), 'ay': (-1.0, 1.0), 'vx': (-1.0, 1.0), " \
@@ -76,6 +78,7 @@ def test_the_cli_mpc_takes_state_bounds_and_reports_its_fallbacks(tmp_path, caps
                  "--iterations", "3", "--max-iterations", "3", "--json"]) == 1
     done = capsys.readouterr()
     doc = json.loads(done.out)   # exit 1: the controller failed on some steps
+    assert doc["law"] == "mpc" and doc["controller"] == "mpc_tracker"
     assert doc["qp_fails"] > 0 and doc["clips"] == 0
     assert doc["fallbacks"] == doc["qp_fails"] and doc["first_fallback_time"] > 0
     line = next(t for t in done.err.splitlines() if "fell back on" in t)

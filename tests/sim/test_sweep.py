@@ -126,20 +126,22 @@ def test_a_tracker_without_a_registered_kind_sweeps_through_a_factory():
 
 def test_an_mpc_tracker_is_rebuilt_from_its_recipe_with_integer_overrides():
     # the MPC records how it was made; a parameter set overrides its horizon N, and the
-    # sweep's float 10.0 comes back to the builder as the integer it asked for
+    # sweep's float 5.0 comes back to the builder as the integer it asked for (horizons 3
+    # and 5: nothing here depends on the horizon's length, and each horizon's native C is
+    # built by gcc -- those of 5 and 10 steps took 8 s)
     traj = fc.course_reference()
     sys = fc.extended_unicycle()
-    mpc = fc.mpc_tracker(sys, traj, np.diag([10.0, 10.0, 1.0, 1.0]), np.eye(2), N=10, dt=0.1,
+    mpc = fc.mpc_tracker(sys, traj, np.diag([10.0, 10.0, 1.0, 1.0]), np.eye(2), N=5, dt=0.1,
                          bounds={"a": (-0.5, 0.5), "omega": (-1.0, 1.0)})
     x0s = traj.states[:, 0] + np.array([[0.0, 0.0, 0.0, 0.0], [0.2, -0.1, 0.0, 0.05]])
-    ds = sweep(sys, mpc, starts=x0s, tf=4.0, dt=0.1, reference=traj, params={"N": [5, 10]})
+    ds = sweep(sys, mpc, starts=x0s, tf=4.0, dt=0.1, reference=traj, params={"N": [3, 5]})
     assert (ds.status.values == 0).all()
     mc = monte_carlo(sys, mpc, x0s, tf=4.0, dt=0.1, reference=traj, progress=False)
-    ten = ds.sel(N=10).isel(noise_std=0, seed=0)
-    finals = np.column_stack([ten[f"final_{s}"].values for s in sys.state_names])
+    own = ds.sel(N=5).isel(noise_std=0, seed=0)
+    finals = np.column_stack([own[f"final_{s}"].values for s in sys.state_names])
     assert np.array_equal(finals, mc.final_states)
-    five = ds.sel(N=5).isel(noise_std=0, seed=0)
-    assert not np.array_equal(five.final_x.values, ten.final_x.values)
+    shorter = ds.sel(N=3).isel(noise_std=0, seed=0)
+    assert not np.array_equal(shorter.final_x.values, own.final_x.values)
     # inputs stay inside the bounds the MPC was built with
     assert float(ds.max_abs_a.max()) <= 0.5 + 1e-12
     assert float(ds.max_abs_omega.max()) <= 1.0 + 1e-12
