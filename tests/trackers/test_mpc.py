@@ -235,7 +235,9 @@ def test_mpc_c_equals_python_and_its_selftest_passes(pendulum, tmp_path, early_e
     assert report.passed, report.report()
     assert report.max_mixed_error <= 1e-9
     exe = tmp_path / "selftest"
-    subprocess.run([find_compiler(), "-std=c99", "-O2", "-DPEND_MPC_SELFTEST_MAIN",
+    # -O1: the same C and the same IEEE arithmetic (no fast-math) as -O2, built in half the
+    # time; verify_c above has built and checked it under the strict flags (-O2)
+    subprocess.run([find_compiler(), "-std=c99", "-O1", "-DPEND_MPC_SELFTEST_MAIN",
                     str(tmp_path / "pend_mpc.c"), str(tmp_path / "pend_mpc_test.c"), "-lm",
                     "-o", str(exe)], check=True, capture_output=True)
     done = subprocess.run([str(exe)], capture_output=True, text=True)
