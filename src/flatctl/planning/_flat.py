@@ -195,7 +195,6 @@ class FlatPlanner:
         self._tg, self._fg = bool(tgroup), bool(fgroup)
         path = [c for c in (*obstacle_constraints(W, pb.obstacles, pb.obstacle_margin),
                             *pb.constraints) if c.where == "path"]
-        self._path = path
         self._path_fn = with_jacobian("flat_path", _path_function(
             W, [c.expr for c in path]), 2) if path else None
         terminal = [c for c in pb.constraints if c.where == "terminal"]
