@@ -318,7 +318,11 @@ def test_mpc_refuses_a_bad_terminal_weight(eu_course, terminal):
         fc.mpc_tracker(sys_, traj, QM, RM, N=5, dt=0.1, terminal=terminal, backend="vm")
 
 
-def test_an_mpc_run_that_used_its_fallback_warns(eu_course):
+@pytest.mark.parametrize("backend", [
+    "vm",
+    # the silent run on the native step and the C rollout (gcc, about 9 s): thorough tier
+    pytest.param("c", marks=[pytest.mark.thorough, needs_cc])])
+def test_an_mpc_run_that_used_its_fallback_warns(eu_course, backend):
     # three interior-point iterations cannot solve the first QPs from an offset start
     sys_, traj = eu_course
     mpc = fc.mpc_tracker(sys_, traj, QM, RM, N=20, dt=0.1, bounds=BOUNDS, iterations=3,
@@ -333,5 +337,7 @@ def test_an_mpc_run_that_used_its_fallback_warns(eu_course):
     # a run whose every QP is solved says nothing
     with warnings.catch_warnings():
         warnings.simplefilter("error", RuntimeWarning)
-        simulate(sys_, fc.mpc_tracker(sys_, traj, QM, RM, N=20, dt=0.1, bounds=BOUNDS),
-                 traj.states[:, 0], tf=3.0, dt=0.1, reference=traj)
+        rollout = {"backend": "vm"} if backend == "vm" else {}    # "c": its own choice
+        simulate(sys_, fc.mpc_tracker(sys_, traj, QM, RM, N=20, dt=0.1, bounds=BOUNDS,
+                                      backend=backend),
+                 traj.states[:, 0], tf=3.0, dt=0.1, reference=traj, **rollout)

@@ -318,6 +318,10 @@ def test_every_qp_matches_two_independent_solvers(run):
 
 
 @needs_cc
+@pytest.mark.parametrize("run", [
+    "unicycle", "aircraft",
+    # its C (6 states, 40 steps) takes gcc about 10 s: thorough tier, which CI runs
+    pytest.param("quadrotor", marks=pytest.mark.thorough)], indirect=True)
 def test_the_generated_c_gives_the_same_inputs_and_passes_its_selftest(run, tmp_path):
     name, mpc, steps = run
     cname = f"{name}_mpc"
@@ -426,7 +430,11 @@ def test_a_qp_not_solved_after_iterations_goes_on_up_to_max_iterations():
         mpc_tracker(sys_, ref, Q, R, backend="vm", iterations=8, max_iterations=5, **kw)
 
 
-def test_a_feasible_last_iterate_is_the_fallback(eu, course):
+@pytest.mark.parametrize("backend", [
+    "vm",
+    # the same claim on the native step (gcc builds its C, about 10 s): thorough tier
+    pytest.param("c", marks=[pytest.mark.thorough, needs_cc])])
+def test_a_feasible_last_iterate_is_the_fallback(eu, course, backend):
     # the finish on a real iterate: the aircraft's cold start after five iterations meets
     # the dynamics (full steps) but is not solved
     sys_, ref, Q, R, _, kw = aircraft()
@@ -461,18 +469,17 @@ def test_a_feasible_last_iterate_is_the_fallback(eu, course):
     for k in range(3):
         st = step_from_pieces(full.solver, x, rows[k], m)
         m, x = st["m_next"], np.asarray(step(x, st["u"], [], 0.1)).ravel()
-    for backend in ("vm", "c") if find_compiler() else ("vm",):
-        short = mpc_tracker(eu, course, [10, 10, 1, 1], [1, 1], N=20, dt=0.1,
-                            bounds=bounds, iterations=3, max_iterations=3, backend=backend)
-        st = step_from_pieces(short.solver, x, rows[3], m)
-        short.reset(m)
-        with pytest.warns(fc.ControllerFallbackWarning):
-            u = short.step(x, rows[3], 0.1)
-        assert short.counters == {"status": 1, "fails": 1, "clips": 0} and not st["ok"]
-        assert np.abs(u - st["z"][:2]).max() <= 1e-12 and np.abs(u - m[:2]).max() > 1e-9
-        nz = short.law.nz
-        assert np.abs(short.memory[:nz - 6] - st["z"][6:nz]).max() <= 1e-12, backend
-        assert np.abs(short.memory[:nz - 6] - m[6:nz]).max() > 1e-6
+    short = mpc_tracker(eu, course, [10, 10, 1, 1], [1, 1], N=20, dt=0.1,
+                        bounds=bounds, iterations=3, max_iterations=3, backend=backend)
+    st = step_from_pieces(short.solver, x, rows[3], m)
+    short.reset(m)
+    with pytest.warns(fc.ControllerFallbackWarning):
+        u = short.step(x, rows[3], 0.1)
+    assert short.counters == {"status": 1, "fails": 1, "clips": 0} and not st["ok"]
+    assert np.abs(u - st["z"][:2]).max() <= 1e-12 and np.abs(u - m[:2]).max() > 1e-9
+    nz = short.law.nz
+    assert np.abs(short.memory[:nz - 6] - st["z"][6:nz]).max() <= 1e-12, backend
+    assert np.abs(short.memory[:nz - 6] - m[6:nz]).max() > 1e-6
 
 
 def test_a_start_outside_a_state_bound_recovers(eu, course):
