@@ -116,16 +116,23 @@ def judge(pb: Problem, pieces, planned_final) -> dict:
 
 
 # ---------------------------------------------------------------- flatctl
-def solve_flatctl(pb: Problem, N: int):
-    kw = {"R": pb.R, "u_ref": list(pb.uf)}
+def posed(pb: Problem):
+    """(planner keywords, goal, end inputs) of a problem, as both flatctl planners take
+    them."""
+    kw = {"R": pb.R, "u_ref": list(pb.uf),
+          "bounds": {"phi": (-MAXSTEER, MAXSTEER), **pb.limits}}
     if pb.Q is not None:
         kw.update(Q=pb.Q, x_ref=list(pb.xf))
     if pb.P is not None:
         kw["P_f"] = pb.P
-    bounds = {"phi": (-MAXSTEER, MAXSTEER), **pb.limits}
-    planner = Planner(car(), N=N, tf=pb.tf, bounds=bounds, **kw)
     goal = list(pb.xf) if (pb.exact or pb.P is not None) else {}
     ends = {"u0": list(pb.uf), "uf": list(pb.uf)} if pb.inputs_at_ends else {}
+    return kw, goal, ends
+
+
+def solve_flatctl(pb: Problem, N: int):
+    kw, goal, ends = posed(pb)
+    planner = Planner(car(), N=N, tf=pb.tf, **kw)
     return planner.solve(list(pb.x0), goal, guess="forward", **ends)
 
 
@@ -137,16 +144,8 @@ def car_flatness():
 
 def solve_flatctl_flat(pb: Problem, flat):
     """flatctl's planner in the flat outputs' basis (FlatPlanner), the same problem."""
-    kw = {"R": pb.R, "u_ref": list(pb.uf)}
-    if pb.Q is not None:
-        kw.update(Q=pb.Q, x_ref=list(pb.xf))
-    if pb.P is not None:
-        kw["P_f"] = pb.P
-    bounds = {"phi": (-MAXSTEER, MAXSTEER), **pb.limits}
-    planner = FlatPlanner(flat, tf=pb.tf, bounds=bounds, **kw)
-    goal = list(pb.xf) if (pb.exact or pb.P is not None) else {}
-    ends = {"u0": list(pb.uf), "uf": list(pb.uf)} if pb.inputs_at_ends else {}
-    return planner.solve(list(pb.x0), goal, **ends)
+    kw, goal, ends = posed(pb)
+    return FlatPlanner(flat, tf=pb.tf, **kw).solve(list(pb.x0), goal, **ends)
 
 
 def flat_pieces(traj):

@@ -35,8 +35,8 @@ from ..compile import casadi_function
 from ..errors import InputError, ModelError, NotFlatError
 from ..symbolic import NUMPY_MODULES, System
 
-__all__ = ["FineGrid", "FlatCurve", "FlatMaps", "basis_matrices", "first_curve", "flag_chain",
-           "flat_maps"]
+__all__ = ["FineGrid", "FlatCurve", "FlatMaps", "Identity", "basis_matrices", "first_curve",
+           "flag_chain", "flat_maps"]
 
 #: Highest polynomial degree of a flat output (beyond it the Chebyshev derivative
 #: matrices of order 3-4 lose digits: their entries grow like degree^(2j)).
@@ -113,7 +113,10 @@ class FlatMaps:
         return out
 
 
-class _Identity:
+class Identity:
+    """Hash and compare an object by identity (FlatnessResult holds unhashable maps), as
+    an lru_cache key."""
+
     __slots__ = ("obj",)
 
     def __init__(self, obj):
@@ -123,7 +126,7 @@ class _Identity:
         return id(self.obj)
 
     def __eq__(self, other) -> bool:
-        return isinstance(other, _Identity) and other.obj is self.obj
+        return isinstance(other, Identity) and other.obj is self.obj
 
 
 def flat_maps(result) -> FlatMaps:
@@ -134,11 +137,11 @@ def flat_maps(result) -> FlatMaps:
     NotFlatError
         The result has no parametrization (no reverse map to plan with).
     """
-    return _flat_maps(_Identity(result))
+    return _flat_maps(Identity(result))
 
 
 @lru_cache(maxsize=16)
-def _flat_maps(key: _Identity) -> FlatMaps:
+def _flat_maps(key: Identity) -> FlatMaps:
     result = key.obj
     par = result.parametrization
     if par is None:

@@ -32,7 +32,7 @@ from ..compile import casadi_function, hermite_function, rk4_function
 from ..errors import InputError, ModelError
 from ..flat import flatness as flatness_of
 from ..symbolic import System, html_table, short
-from ._flatcurve import FlatCurve
+from ._flatcurve import FlatCurve, Identity
 
 __all__ = ["Trajectory", "flat_outputs"]
 
@@ -65,23 +65,8 @@ def flat_outputs(sys: System, outputs: tuple[str, ...]):
     return flatness_of(sys, list(outputs), reformulate=False)   # the trajectory's own states
 
 
-class _Identity:
-    """Hash and compare an object by identity (FlatnessResult holds unhashable maps)."""
-
-    __slots__ = ("obj",)
-
-    def __init__(self, obj):
-        self.obj = obj
-
-    def __hash__(self) -> int:
-        return id(self.obj)
-
-    def __eq__(self, other) -> bool:
-        return isinstance(other, _Identity) and other.obj is self.obj
-
-
 @lru_cache(maxsize=32)
-def _flat_function(key: _Identity):
+def _flat_function(key: Identity):
     """(names, CasADi Function (x, u, p) -> (z stack, z of x)) of a FlatnessResult,
     built once through the bridge."""
     result = key.obj
@@ -323,7 +308,7 @@ class Trajectory:
     def flat_names(self, flatness=None) -> tuple[str, ...]:
         """Names of the rows :meth:`flat` returns, e.g. ``('x', 'y', 'xd', 'yd', 'xdd',
         'ydd')`` for the extended unicycle with outputs (x, y)."""
-        return _flat_function(_Identity(self._flatness(flatness)))[0]
+        return _flat_function(Identity(self._flatness(flatness)))[0]
 
     def flat(self, t, flatness=None) -> np.ndarray:
         """Flat outputs z_d and their derivatives up to z^(r) at time(s) ``t``.
@@ -351,7 +336,7 @@ class Trajectory:
         ModelError, NotFlatError
             No usable flat outputs for this system.
         """
-        names, fn = _flat_function(_Identity(self._flatness(flatness)))
+        names, fn = _flat_function(Identity(self._flatness(flatness)))
         tt, scalar = self._query(t)
         x, u = self._interpolate(tt)
         z, z_rest = fn(x, u, self.params.reshape(-1, 1))
