@@ -404,6 +404,10 @@ def test_a_killed_worker_is_reported_per_run(cluster, starts):
             os._exit(3)  # the worker process dies while building this controller
         return fc.PoseController(k1=k1)
 
+    # both workers up (a signal from the scheduler, not a delay): the two chunks then go
+    # one to each; with one worker still starting, both queue on the other, and its death
+    # takes the innocent chunk with it (seen once in CI)
+    cluster.wait_for_workers(2)
     ds = _quiet(sweep, fc.unicycle(), deadly, starts=starts.states[:4], tf=1.0, dt=DT,
                 params={"k1": [0.4, 2.0]}, scheduler=cluster, chunk_size=4)
     assert ds.status.sel(k1=0.4).values.ravel().tolist() == [0, 0, 0, 0]
